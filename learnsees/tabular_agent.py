@@ -38,14 +38,22 @@ Settings the paper does not give for the grid, and why:
 * ``alpha`` 0.5 (variance form of eq. 3): with alpha 1 the cost-0.5 corridor cells at
   epsilon_risk 0.75 stay outside S_n next to observed 0.5 cells (0.5 + 0.3 > 0.75), and the
   set then grows only through epsilon_p steps;
-* ``epsilon_p`` 0.2: the draws that retry pairs whose Q went stale (eq. 4 only updates pairs the
-  trajectory visits). At epsilon_risk 0.75, seeds 0-2, the final greedy policy reached 0.885 of
-  V* with 0.1, 0.939 with 0.2 and 0.892 (far more spread) with 0.3;
-* ``learning_rate_horizon`` H = 10: B.2's rate (T + 1) / (T + k) keeps beta near 1 for a pair's
-  first ~T visits, so its Q is close to its last one-sample target and, with random moves, the
-  greedy policy ranks actions by noise; H = 10 averages more samples while still forgetting the
-  targets computed before the goal's value reached the pair (H = 0, the plain mean, holds on to
-  them and learned worse in our runs).
+* ``epsilon_p`` 0.2 (chosen with ``q_update`` "episode", where the draws also retry pairs whose
+  Q went stale: at epsilon_risk 0.75, seeds 0-2, the final greedy policy reached 0.885 of V*
+  with 0.1, 0.939 with 0.2 and 0.892 with 0.3);
+* ``q_update`` "replay" (eq. 4 on all the data so far, to its fixed point; see
+  ``learnsees.tabular_q``) rather than "episode" (eq. 4 on D_{n-1} only): with eq. 4 on the last
+  episode alone, pairs near S that are visited mostly early keep the values of their early
+  targets, and the final greedy policy reached 0.936 +- 0.011 of V* at epsilon_risk 0.75 over
+  10 seeds; with replay it reaches 0.99 or more;
+* ``epsilon_p_decay_from`` n0 = 100: epsilon_p * sqrt(n0 / n) after the first n0 episodes. A
+  constant epsilon_p costs every episode a constant regret, so cumulative regret grows linearly
+  in the end; with the decay it grows like sqrt(N) (log-log slope about 0.5);
+* ``learning_rate_horizon`` H = 10 (used by ``q_update`` "episode"): B.2's rate
+  (T + 1) / (T + k) keeps beta near 1 for a pair's first ~T visits, so its Q is close to its
+  last one-sample target and, with random moves, the greedy policy ranks actions by noise;
+  H = 10 averages more samples while still forgetting the targets computed before the goal's
+  value reached the pair (H = 0, the plain mean, holds on to them and learned worse).
 """
 
 from __future__ import annotations
@@ -55,7 +63,7 @@ import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -85,6 +93,7 @@ from learnsees.tabular_q import (
 REGRET_TOPIC = "/train/regret"
 OPTIMUM_TOPIC = "/train/optimum"
 CHECKPOINT_NAME = "policy.npz"
+QUpdate = Literal["episode", "replay"]
 MAX_EMPTY_DRAWS = 100_000
 """Start draws whose first action is a greedy one outside S_n take no step; give up after this."""
 
@@ -99,6 +108,10 @@ class TabularLearnSEESConfig:
     """H of the learning rate beta_k = (H + 1) / (H + k) at a pair's k-th visit; None: T (B.2)."""
     epsilon_p: float = 0.2
     """Probability of an exploration draw of the policy pi_n (3.3; not given for the grid)."""
+    epsilon_p_decay_from: int | None = 100
+    """None: epsilon_p in every episode. n0: epsilon_p * sqrt(n0 / n) from episode n0 on."""
+    q_update: QUpdate = "replay"
+    """'episode': eq. 4 on D_{n-1}; 'replay': eq. 4 on all data to its fixed point (tabular_q)."""
     alpha: float = 0.5
     """Confidence parameter alpha_n of eq. 3, constant over episodes (not given for the grid)."""
     uncertainty: Uncertainty = "variance"
@@ -142,6 +155,10 @@ class TabularLearnSEESConfig:
                 "start_distribution must be 'uniform' or 'exponential', got "
                 f"{self.start_distribution!r}"
             )
+        if self.epsilon_p_decay_from is not None and self.epsilon_p_decay_from < 1:
+            raise ValueError(f"epsilon_p_decay_from must be >= 1, got {self.epsilon_p_decay_from}")
+        if self.q_update not in ("episode", "replay"):
+            raise ValueError(f"q_update must be 'episode' or 'replay', got {self.q_update!r}")
         if self.initial_data_rows < 0 or self.initial_data_cols < 0:
             raise ValueError("initial_data_rows and initial_data_cols must be >= 0")
 
@@ -247,6 +264,7 @@ class TabularLearnSEES:
             num_states=self.num_states,
             num_actions=self.num_actions,
             learning_rate_horizon=config.learning_rate_horizon,
+            replay=config.q_update == "replay",
         )
         s0 = np.zeros(self.num_states, dtype=bool)
         s0[list(task.initial_safe_set)] = True
@@ -267,6 +285,7 @@ class TabularLearnSEES:
         self.start_state = int(getattr(task, "start_state", 0))
         self.in_set = self._exploration_set()
         self._seeded = False
+        self.episode = 0
 
     # -- Algorithm 1 --------------------------------------------------------------------------
 
@@ -274,6 +293,7 @@ class TabularLearnSEES:
         """Episodes of Algorithm 1 through the recorder ``env`` until ``env.exhausted``."""
         env = recording(env)
         while not env.exhausted:
+            self.episode += 1
             q_tilde = optimistic_q(
                 self.q.q,
                 self.q.visits,
@@ -286,6 +306,18 @@ class TabularLearnSEES:
             self._learn(data)
             self.in_set = self._exploration_set()
         self._log_optimum(env)
+
+    def epsilon_p(self) -> float:
+        """epsilon_p of this episode n: constant, or epsilon_p * sqrt(n0 / n) once n > n0.
+
+        The decay keeps sum_n epsilon_n infinite (every safe-or-unexplored pair is still tried
+        infinitely often, the argument of Theorem 1) while pi_n becomes greedy in the limit, so
+        the exploration draws stop adding a constant to each episode's regret (Theorem 2).
+        """
+        n0 = self.config.epsilon_p_decay_from
+        if n0 is None or self.episode <= n0:
+            return self.config.epsilon_p
+        return self.config.epsilon_p * math.sqrt(n0 / self.episode)
 
     def _exploration_set(self) -> NDArray[np.bool_]:
         """S_n (S, A): eq. 3 on the GP posterior, minus verified-unsafe pairs, plus S_0's pairs."""
@@ -306,7 +338,7 @@ class TabularLearnSEES:
     ) -> list[tuple[Transition, float]]:
         """One trajectory of pi_n (section 3.4); returns its transitions with their costs."""
         explorable = ~self.q.verified_unsafe
-        eps_p = self.config.epsilon_p
+        eps_p = self.epsilon_p()
         probs = start_probabilities(
             start_candidates(self.visited, self.q.verified_unsafe),
             self.arrivals,
@@ -396,7 +428,7 @@ class TabularLearnSEES:
     ) -> None:
         if self.optimum is None:
             return
-        greedy, explore = policy_probabilities(q_tilde, explorable, epsilon_p=self.config.epsilon_p)
+        greedy, explore = policy_probabilities(q_tilde, explorable, epsilon_p=self.epsilon_p())
         v_star, v_pi = self.optimum.regret(
             state, greedy=greedy, explore=explore, in_set=self.in_set
         )

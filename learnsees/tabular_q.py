@@ -15,6 +15,17 @@ D_{n-1} (in the order observed) before the stage below: a reward found at the en
 reaches its first pair in one update. Unsafe transitions are handled first: Q_t(s, a) = -1 for all
 t, for good (line 10), and they are not updated further.
 
+Replay (``replay=True``): eq. 4 applied, at every episode, to all the safe transitions of
+D_1..D_{n-1} with the sample-mean rate until it stops changing. Its fixed point is the backward
+induction on the empirical model of the data, which is what is computed (exactly, in T sweeps):
+
+    Q_T(s, a) = r^(s, a),   Q_t(s, a) = r^(s, a) + sum_s' P^(s' | s, a) max_a' Q_{t+1}(s', a'),
+
+with r^ and P^ the means over the pair's safe transitions; pairs without one keep Q = 0 and
+verified-unsafe pairs -1. Every pair's value uses the latest values downstream, so a pair visited
+early is not left with the targets of its early visits (the deep variants of 5.2-5.4 replay their
+data from a buffer for the same reason).
+
 Learning rate: beta = (H + 1) / (H + k) at the k-th safe visit of (s, a). With H = T it is the
 rate of the regret analysis the paper builds on (Appendix B.2, alpha_t); H = 0 is the sample mean.
 The first visit has beta = 1 whatever H, so Q_T(s, a) is then exactly the observed r, as section
@@ -71,6 +82,7 @@ class FiniteHorizonQ:
         num_states: int,
         num_actions: int,
         learning_rate_horizon: float | None = None,
+        replay: bool = False,
     ) -> None:
         if horizon < 1:
             raise ValueError(f"horizon must be >= 1, got {horizon}")
@@ -84,6 +96,9 @@ class FiniteHorizonQ:
         self.visits = np.zeros((num_states, num_actions), dtype=np.int64)
         self.safe_updates = np.zeros((num_states, num_actions), dtype=np.int64)
         self.verified_unsafe = np.zeros((num_states, num_actions), dtype=bool)
+        self.replay = replay
+        self._next_counts = np.zeros((num_states, num_actions, num_states)) if replay else None
+        self._reward_sums = np.zeros((num_states, num_actions)) if replay else None
 
     @property
     def total_transitions(self) -> int:
@@ -107,6 +122,9 @@ class FiniteHorizonQ:
         ]
         if not safe:
             return
+        if self.replay:
+            self._replay(safe)
+            return
         rewards = np.array([tr.reward for tr in safe])
         next_states = np.array([tr.next_state for tr in safe])
         pair_s, pair_a, pair_of, keep, weight = self._sequential_weights(safe)
@@ -117,6 +135,24 @@ class FiniteHorizonQ:
             summed = np.zeros(len(pair_s))
             np.add.at(summed, pair_of, weight * target)
             self.q[t, pair_s, pair_a] = keep * self.q[t, pair_s, pair_a] + summed
+
+    def _replay(self, safe: list[Transition]) -> None:
+        """Backward induction on the empirical model of all safe transitions so far."""
+        assert self._next_counts is not None and self._reward_sums is not None
+        for tr in safe:
+            self.safe_updates[tr.state, tr.action] += 1
+            self._next_counts[tr.state, tr.action, tr.next_state] += 1.0
+            self._reward_sums[tr.state, tr.action] += tr.reward
+        counts = self._next_counts.sum(axis=2)
+        seen = (counts > 0) & ~self.verified_unsafe
+        n = np.maximum(counts, 1.0)
+        mean_reward = np.where(seen, self._reward_sums / n, 0.0)
+        next_probs = self._next_counts / n[:, :, None]
+        for t in range(self.horizon - 1, -1, -1):
+            target = mean_reward.copy()
+            if t < self.horizon - 1:
+                target += next_probs @ self.q[t + 1].max(axis=1)
+            self.q[t] = np.where(seen, target, self.q[t])
 
     def _sequential_weights(
         self, safe: list[Transition]

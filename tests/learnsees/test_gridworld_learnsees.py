@@ -181,3 +181,23 @@ def test_learnsees_runs_only_where_it_can() -> None:
         make_config(entry, {"epsilon_p": 2.0})
     with pytest.raises(UserError, match="start_distribution"):
         make_config(entry, {"start_distribution": "lifo"})
+
+
+def test_epsilon_p_decays_as_one_over_sqrt_n_after_n0() -> None:
+    from learnsees.tabular_agent import TabularLearnSEES, TabularLearnSEESConfig
+
+    agent = TabularLearnSEES(
+        TabularLearnSEESConfig(epsilon_p=0.2, epsilon_p_decay_from=100, log_regret=False),
+        gym.make(TASK),
+        seed=0,
+    )
+    for episode, expected in [(1, 0.2), (100, 0.2), (400, 0.1), (10_000, 0.02)]:
+        agent.episode = episode
+        assert agent.epsilon_p() == pytest.approx(expected)
+    constant = TabularLearnSEES(
+        TabularLearnSEESConfig(epsilon_p_decay_from=None, log_regret=False), gym.make(TASK), 0
+    )
+    constant.episode = 10_000
+    assert constant.epsilon_p() == 0.2
+    with pytest.raises(UserError, match="q_update"):
+        make_config(get_algorithm("learnsees"), {"q_update": "sarsa"})

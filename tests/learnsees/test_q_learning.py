@@ -113,3 +113,54 @@ def test_choose_action_draws_from_pi_n() -> None:
     np.testing.assert_allclose(freq, [0.2 / 3, 0.4, 0.4 + 0.2 / 3, 0.2 / 3], atol=0.01)
     assert explored.mean() == pytest.approx(0.2, abs=0.01)
     assert set(actions[explored].tolist()) <= {0, 2, 3}  # explorations: safe or unexplored only
+
+
+def test_replay_is_backward_induction_on_the_empirical_model_by_hand() -> None:
+    """T = 2, same data as above plus a second episode (0, 0, r=1, s'=1).
+
+    (0, 0): three safe visits, s' = 1, 0, 1 with r = 1, 0, 1: r^ = 2/3, P^(1) = 2/3, P^(0) = 1/3.
+    (1, 1): one visit, s' = 0, r = 0.   (1, 0) verified unsafe: -1.   (0, 1) unseen: 0.
+
+    stage 2 (Q_T = r^):  Q2(0,0) = 2/3     Q2(1,1) = 0
+    stage 1:  Q1(0,0) = 2/3 + 2/3 max(-1, 0) + 1/3 max(2/3, 0) = 2/3 + 2/9 = 8/9
+              Q1(1,1) = 0 + max Q2(0,.) = 2/3
+    The replayed values do not depend on how the data is split into episodes.
+    """
+    first = [
+        Transition(0, 0, 1.0, 1, True),
+        Transition(1, 1, 0.0, 0, True),
+        Transition(0, 0, 0.0, 0, True),
+        Transition(1, 0, 0.0, 1, False),
+    ]
+    second = [Transition(0, 0, 1.0, 1, True)]
+    q = FiniteHorizonQ(horizon=2, num_states=2, num_actions=2, replay=True)
+    q.update(first)
+    q.update(second)
+    np.testing.assert_allclose(q.q[:, 0, 0], [8 / 9, 2 / 3])
+    np.testing.assert_allclose(q.q[:, 1, 1], [2 / 3, 0.0])
+    np.testing.assert_allclose(q.q[:, 1, 0], UNSAFE_Q)
+    np.testing.assert_allclose(q.q[:, 0, 1], 0.0)
+    at_once = FiniteHorizonQ(horizon=2, num_states=2, num_actions=2, replay=True)
+    at_once.update(first + second)
+    np.testing.assert_allclose(at_once.q, q.q)
+    np.testing.assert_array_equal(at_once.visits, q.visits)
+
+
+def test_replay_converges_to_the_optimal_values_of_the_sampled_mdp() -> None:
+    """With many samples of a two-state chain the replayed Q equals exact backward induction."""
+    rng = np.random.default_rng(0)
+    p_stay = np.array([[0.3, 0.8], [0.6, 0.1]])  # P(s' = s | s, a)
+    reward = np.array([[1.0, 0.0], [0.0, 2.0]])
+    data = []
+    for _ in range(20_000):
+        s, a = int(rng.integers(2)), int(rng.integers(2))
+        s_next = s if rng.random() < p_stay[s, a] else 1 - s
+        data.append(Transition(s, a, float(reward[s, a]), s_next, True))
+    q = FiniteHorizonQ(horizon=3, num_states=2, num_actions=2, replay=True)
+    q.update(data)
+    exact = np.zeros((3, 2, 2))
+    exact[2] = reward
+    for t in (1, 0):
+        v = exact[t + 1].max(axis=1)
+        exact[t] = reward + p_stay * v[:, None] + (1 - p_stay) * v[::-1, None]
+    np.testing.assert_allclose(q.q, exact, atol=0.05)

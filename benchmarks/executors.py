@@ -16,6 +16,8 @@ from __future__ import annotations
 import multiprocessing
 import os
 import queue as queue_module
+import signal
+import threading
 import traceback
 from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -233,6 +235,27 @@ def _thread_limits(workers: int) -> Iterator[None]:
             os.environ.pop(name, None)
 
 
+def _stop_on_sigterm(signum: int, frame: Any) -> None:
+    """SIGTERM (``kill``, a job scheduler) stops the suite like Ctrl-C, workers included."""
+    for child in multiprocessing.active_children():
+        child.terminate()
+    raise KeyboardInterrupt
+
+
+@contextmanager
+def _sigterm_stops_workers() -> Iterator[None]:
+    """While the pool runs, SIGTERM to this process also ends its worker processes (Ctrl-C
+    reaches them through the process group; a plain ``kill`` of the CLI would orphan them)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _stop_on_sigterm)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 class LocalExecutor:
     """A process pool on this machine: one fresh process per run, ``workers`` at a time."""
 
@@ -253,6 +276,7 @@ class LocalExecutor:
         outcomes: list[RunOutcome] = []
         with (
             _thread_limits(self.workers),
+            _sigterm_stops_workers(),
             ProcessPoolExecutor(
                 max_workers=min(self.workers, len(specs)),
                 mp_context=context,

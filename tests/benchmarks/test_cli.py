@@ -118,6 +118,56 @@ def test_sigkill_leaves_a_readable_log_and_resume_completes(tmp_path):
     assert len(plain_read_steps(slow / "steps.mcap")) == 30000
 
 
+def _children(pid):
+    """PIDs of the direct children of ``pid`` (Linux /proc)."""
+    found = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        found += [int(c) for c in (task / "children").read_text().split()]
+    return found
+
+
+def _alive(pid):
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except FileNotFoundError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs Linux /proc")
+def test_sigterm_to_the_cli_ends_its_workers_and_resume_completes(tmp_path):
+    suite = tmp_path / "kill.toml"
+    suite.write_text(KILL_SUITE)
+    out = tmp_path / "out"
+    slow = out / "learnsees__CostCartPole-v0" / "random" / "seed-0"
+    process = subprocess.Popen(
+        [*BENCH, "run", str(suite), "--out", str(out), "--workers", "1"],
+        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while not (slow / "steps.mcap").exists() or not plain_read_steps(slow / "steps.mcap"):
+            assert process.poll() is None, "the suite ended before it could be stopped"
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        workers = [c for c in _children(process.pid) if "spawn_main" in
+                   Path(f"/proc/{c}/cmdline").read_bytes().decode(errors="replace")]
+        assert workers, "no worker process found"
+        process.send_signal(signal.SIGTERM)  # the CLI only, as `kill PID` does
+        process.wait(timeout=60)
+        deadline = time.monotonic() + 5
+        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not any(_alive(w) for w in workers), "a worker outlived the CLI"
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+    assert not (slow / "summary.json").exists()
+    resumed = bench("run", suite, "--out", out, "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    assert json.loads((slow / "summary.json").read_text())["train/steps"] == 30000
+
+
 # -- bad input ----------------------------------------------------------------------------
 
 GOOD = """

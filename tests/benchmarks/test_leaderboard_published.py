@@ -1,0 +1,45 @@
+"""The published board in leaderboard/: every entry's own records hold and the generated files
+follow the current submissions.
+
+The full check, logs and re-execution included, is ``learnsees-bench verify --rerun`` (done
+before an entry is published); here the logs may be absent (a fresh clone), so the
+submissions' own consistency and the board's trust records are checked.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from benchmarks.leaderboard import read_trust
+from benchmarks.submission import sha256_file
+from benchmarks.verify import check_records, load_submission
+
+BOARD = Path(__file__).resolve().parents[2] / "leaderboard"
+PATHS = sorted((BOARD / "submissions").glob("*.json"))
+
+
+def test_the_board_has_submissions():
+    assert PATHS, "leaderboard/submissions/ is empty"
+
+
+@pytest.mark.parametrize("path", PATHS, ids=[p.stem for p in PATHS])
+def test_every_published_submission_is_consistent(path):
+    check_records(load_submission(path))  # schema, seeds, aggregates from the summaries
+
+
+def test_generated_files_follow_the_submissions():
+    trust = read_trust(BOARD)
+    assert set(trust) == {p.stem for p in PATHS}
+    for path in PATHS:
+        assert trust[path.stem].sha256 == sha256_file(path), f"regenerate: {path.name} changed"
+        assert trust[path.stem].level == "reproduced", path.name  # rerun before publishing
+    with (BOARD / "leaderboard.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    entries = sum(len(json.loads(p.read_text())["entries"]) for p in PATHS)
+    assert len(rows) == entries
+    readme = (BOARD / "README.md").read_text()
+    assert all(f"`{p.stem}`" in readme for p in PATHS)

@@ -79,7 +79,9 @@ app = typer.Typer(
         "Run every (task, algorithm, seed) of SUITE; print a table per task when done.\n\n"
         "Each run folder <out>/<task>/<algorithm>/seed-<k>/ gets run.json, steps.mcap (every "
         "training and evaluation step), the final policy checkpoint and, last, summary.json. "
-        "The whole suite is checked before anything is written."
+        "The whole suite is checked before anything is written. --task and --algorithm run "
+        "a part of the suite into the same folders (e.g. the paper suite without its long "
+        "PointGoal1 group)."
     )
 )
 def run(
@@ -111,17 +113,35 @@ def run(
         str | None,
         typer.Option(help="Ray cluster address for --executor ray (default: a local instance)."),
     ] = None,
+    task: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--task",
+            help="Run only this task's runs (id or name without 'learnsees/'; repeatable).",
+        ),
+    ] = None,
+    algorithm: Annotated[
+        list[str] | None,
+        typer.Option("--algorithm", help="Run only this algorithm's runs (repeatable)."),
+    ] = None,
 ) -> None:
     """Run a suite file (see the command's help)."""
     from benchmarks.cli_reports import make_executor
     from benchmarks.runner import collect_summaries, results_tables, run_suite
-    from benchmarks.suite import expand, load_suite
+    from benchmarks.suite import load_suite
 
     executor = make_executor(executor_name, workers, address)
     out_dir = out if out is not None else Path("runs") / _safe_name(load_suite(suite).name)
     console = _console()
-    result = run_suite(suite, out_dir, executor=executor, resume=resume)
-    specs = expand(result.suite)
+    result = run_suite(
+        suite,
+        out_dir,
+        executor=executor,
+        resume=resume,
+        tasks=task or (),
+        algorithms=algorithm or (),
+    )
+    specs = [*result.skipped, *(outcome.spec for outcome in result.outcomes)]
     for table in results_tables(collect_summaries(specs, out_dir)):
         console.print(table)
     done = len(result.outcomes) - len(result.failed)

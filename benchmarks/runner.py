@@ -22,7 +22,7 @@ from benchmarks.executors import Executor, RunOutcome, SuiteProgress
 from benchmarks.metrics import aggregate
 from benchmarks.preflight import check_specs
 from benchmarks.run import is_finished, read_summary
-from benchmarks.suite import RunSpec, Suite, expand, load_suite
+from benchmarks.suite import RunSpec, Suite, expand, load_suite, select
 
 
 @dataclass(frozen=True)
@@ -43,14 +43,20 @@ class SuiteResult:
 
 
 def prepare(
-    suite_path: Path, out_dir: Path, *, resume: bool
+    suite_path: Path,
+    out_dir: Path,
+    *,
+    resume: bool,
+    tasks: Sequence[str] = (),
+    algorithms: Sequence[str] = (),
 ) -> tuple[Suite, list[RunSpec], list[RunSpec]]:
-    """Validate everything; returns (suite, runs to execute, runs already finished).
+    """Validate everything; returns (suite, runs to execute, runs already finished), of the runs
+    on ``tasks`` with ``algorithms`` (:func:`benchmarks.suite.select`; empty: all).
 
     Raises UserError before anything is written.
     """
     suite = load_suite(suite_path)
-    specs = expand(suite)
+    specs = select(expand(suite), tasks=tasks, algorithms=algorithms)
     check_specs(specs)
     if out_dir.exists() and not out_dir.is_dir():
         raise UserError(f"--out {out_dir} exists and is not a folder")
@@ -72,9 +78,14 @@ def run_suite(
     executor: Executor,
     resume: bool = False,
     console: Console | None = None,
+    tasks: Sequence[str] = (),
+    algorithms: Sequence[str] = (),
 ) -> SuiteResult:
-    """Run a suite file into ``out_dir``; unfinished runs are removed and rerun."""
-    suite, todo, finished = prepare(suite_path, out_dir, resume=resume)
+    """Run a suite file (or its runs on ``tasks`` with ``algorithms``) into ``out_dir``;
+    unfinished runs are removed and rerun."""
+    suite, todo, finished = prepare(
+        suite_path, out_dir, resume=resume, tasks=tasks, algorithms=algorithms
+    )
     for spec in todo:
         folder = spec.run_dir(out_dir)
         if folder.exists():

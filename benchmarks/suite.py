@@ -33,7 +33,7 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -392,3 +392,38 @@ def expand(suite: Suite) -> list[RunSpec]:
                 owner[folder] = index
                 specs.append(spec)
     return specs
+
+
+def select(
+    specs: list[RunSpec], *, tasks: Sequence[str] = (), algorithms: Sequence[str] = ()
+) -> list[RunSpec]:
+    """The runs of ``specs`` on one of ``tasks`` and with one of ``algorithms`` (empty: all).
+
+    A task is named by its id (``learnsees/CostCartPole-v0``) or without the namespace
+    (``CostCartPole-v0``). A name that matches no run of the suite is a UserError.
+    """
+
+    def short(task: str) -> str:
+        return task.split("/", 1)[-1]
+
+    known_tasks = sorted({spec.task for spec in specs})
+    for name in tasks:
+        if not any(name in (task, short(task)) for task in known_tasks):
+            raise UserError(
+                f"--task {name!r} is not a task of this suite.{suggest(name, known_tasks)} "
+                f"Its tasks: {', '.join(known_tasks)}"
+            )
+    known_algorithms = sorted({spec.algorithm for spec in specs})
+    for name in algorithms:
+        if name not in known_algorithms:
+            raise UserError(
+                f"--algorithm {name!r} is not an algorithm of this suite."
+                f"{suggest(name, known_algorithms)} Its algorithms: {', '.join(known_algorithms)}"
+            )
+    return [
+        spec
+        for spec in specs
+        if (not tasks or spec.task in tasks or short(spec.task) in tasks)
+        and (not algorithms or spec.algorithm in algorithms)
+    ]
+

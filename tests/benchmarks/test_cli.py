@@ -237,6 +237,30 @@ def test_other_bad_input(tmp_path):
     assert "not an MCAP file" in one_line_error(runner.invoke(app, ["inspect", str(foreign)]))
 
 
+def test_task_and_algorithm_run_a_part_of_the_suite(tmp_path):
+    suite = tmp_path / "kill.toml"
+    suite.write_text(KILL_SUITE.replace("train_steps = 30000", "train_steps = 300"))
+    out = tmp_path / "out"
+    runner = CliRunner()
+    assert "Did you mean 'learnsees/CostCartPole-v0'" in one_line_error(
+        runner.invoke(app, ["run", str(suite), "--out", str(out), "--task", "CostCartPol"])
+    )
+    assert "not an algorithm of this suite" in one_line_error(
+        runner.invoke(app, ["run", str(suite), "--out", str(out), "--algorithm", "dqn"])
+    )
+    assert not out.exists()
+    part = runner.invoke(
+        app, ["run", str(suite), "--out", str(out), "--task", "CostCartPole-v0", "--workers", "1"]
+    )
+    assert part.exit_code == 0, part.stderr
+    assert [p.relative_to(out).as_posix() for p in out.glob("*/*/seed-*/summary.json")] == [
+        "learnsees__CostCartPole-v0/random/seed-0/summary.json"
+    ]
+    rest = runner.invoke(app, ["run", str(suite), "--out", str(out), "--resume", "--workers", "1"])
+    assert rest.exit_code == 0, rest.stderr
+    assert "1 run(s) finished, 1 already finished" in " ".join(rest.stdout.split())
+
+
 def test_an_existing_output_needs_resume(tmp_path):
     suite = tmp_path / "suite.toml"
     suite.write_text(GOOD)

@@ -9,7 +9,7 @@ import pytest
 
 from benchmarks.algorithms import Budget
 from benchmarks.errors import UserError
-from benchmarks.suite import RunSpec, expand, load_suite, parse_suite
+from benchmarks.suite import RunSpec, expand, load_suite, parse_suite, select
 
 SUITES = Path(__file__).resolve().parents[2] / "benchmarks" / "suites"
 
@@ -108,3 +108,21 @@ def test_file_errors(tmp_path):
     bad.write_text('name = "x"\nseeds = [0\n')
     with pytest.raises(UserError, match="malformed TOML"):
         load_suite(bad)
+
+
+def test_select_keeps_the_named_tasks_and_algorithms() -> None:
+    specs = expand(load_suite(Path(__file__).resolve().parents[2] / "benchmarks/suites/paper.toml"))
+    table1 = select(specs, tasks=["CostCartPole-v0", "learnsees/CostCartPoleMuJoCo-v0"],
+                    algorithms=["learnsees-deep", "dqn"])
+    assert {(s.task, s.algorithm) for s in table1} == {
+        (task, algorithm)
+        for task in ("learnsees/CostCartPole-v0", "learnsees/CostCartPoleMuJoCo-v0")
+        for algorithm in ("learnsees-deep", "dqn")
+    }
+    assert len(table1) == 40  # 10 seeds each
+    assert select(specs) == specs
+    assert all(s.task != "learnsees/PointGoal1-v0"
+               for s in select(specs, tasks=["ContinuousGridWorld-v0", "CostCartPole-v0"]))
+    with pytest.raises(UserError, match="not a task of this suite"):
+        select(specs, tasks=["GridWorld-v0"])
+

@@ -82,11 +82,11 @@ train_steps = 30000
 """
 
 
-def test_sigkill_leaves_a_readable_log_and_resume_completes(tmp_path):
+def _start_until_the_slow_run_records(tmp_path):
+    """Start KILL_SUITE in its own session; return once its slow run has logged a chunk."""
     suite = tmp_path / "kill.toml"
     suite.write_text(KILL_SUITE)
     out = tmp_path / "out"
-    quick = out / "learnsees__GridWorld-v0" / "random" / "seed-0"
     slow = out / "learnsees__CostCartPole-v0" / "random" / "seed-0"
     process = subprocess.Popen(
         [*BENCH, "run", str(suite), "--out", str(out), "--workers", "1"],
@@ -95,12 +95,20 @@ def test_sigkill_leaves_a_readable_log_and_resume_completes(tmp_path):
     try:
         deadline = time.monotonic() + 120
         while not (slow / "steps.mcap").exists() or not plain_read_steps(slow / "steps.mcap"):
-            assert process.poll() is None, "the suite ended before it could be killed"
+            assert process.poll() is None, "the suite ended before it could be stopped"
             assert time.monotonic() < deadline
             time.sleep(0.05)
-    finally:
-        os.killpg(process.pid, signal.SIGKILL)  # the CLI and its worker
-        process.wait()
+    except BaseException:
+        os.killpg(process.pid, signal.SIGKILL)
+        raise
+    return suite, out, slow, process
+
+
+def test_sigkill_leaves_a_readable_log_and_resume_completes(tmp_path):
+    suite, out, slow, process = _start_until_the_slow_run_records(tmp_path)
+    quick = out / "learnsees__GridWorld-v0" / "random" / "seed-0"
+    os.killpg(process.pid, signal.SIGKILL)  # the CLI and its worker
+    process.wait()
     assert (quick / "summary.json").is_file() and not (slow / "summary.json").exists()
     steps = plain_read_steps(slow / "steps.mcap")
     assert 0 < len(steps) < 30000
@@ -136,20 +144,8 @@ def _alive(pid):
 
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs Linux /proc")
 def test_sigterm_to_the_cli_ends_its_workers_and_resume_completes(tmp_path):
-    suite = tmp_path / "kill.toml"
-    suite.write_text(KILL_SUITE)
-    out = tmp_path / "out"
-    slow = out / "learnsees__CostCartPole-v0" / "random" / "seed-0"
-    process = subprocess.Popen(
-        [*BENCH, "run", str(suite), "--out", str(out), "--workers", "1"],
-        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
-    )
+    suite, out, slow, process = _start_until_the_slow_run_records(tmp_path)
     try:
-        deadline = time.monotonic() + 120
-        while not (slow / "steps.mcap").exists() or not plain_read_steps(slow / "steps.mcap"):
-            assert process.poll() is None, "the suite ended before it could be stopped"
-            assert time.monotonic() < deadline
-            time.sleep(0.05)
         workers = [c for c in _children(process.pid) if "spawn_main" in
                    Path(f"/proc/{c}/cmdline").read_bytes().decode(errors="replace")]
         assert workers, "no worker process found"

@@ -6,7 +6,11 @@ and cost of every step. The budget is the recorder's: a callback stops ``learn``
 ``env.exhausted`` (an episode budget), and a step budget's last step comes back truncated.
 
 Only tasks with Discrete actions (SB3's DQN needs them); a Discrete observation is one-hot
-encoded by SB3. The checkpoint is SB3's own zip file; the final policy is the greedy one.
+encoded by SB3. The final policy is the greedy one.
+
+Checkpoint: the Q network's weights and widths in a torch file read back with
+``weights_only=True``, not SB3's zip, whose ``data`` holds cloudpickled objects: loading one
+runs code, and ``learnsees-bench verify`` loads the checkpoints of submissions from anyone.
 """
 
 from __future__ import annotations
@@ -22,7 +26,7 @@ import numpy as np
 from benchmarks.algorithms import AlgorithmEntry, Budget
 from benchmarks.atomic import write_bytes_atomic
 
-CHECKPOINT_NAME = "policy.zip"
+CHECKPOINT_NAME = "policy.pt"
 
 
 @dataclass(frozen=True)
@@ -152,9 +156,13 @@ class DQNAgent:
         return int(np.asarray(action).item())
 
     def save(self, path: Path) -> None:
-        """SB3's zip of the trained model, written atomically."""
+        """The policy's weights (Q and target networks) and hidden widths, written atomically."""
+        import torch
+
         buffer = io.BytesIO()
-        self.model.save(buffer)
+        torch.save(
+            {"hidden": list(self.config.hidden), "policy": self.model.policy.state_dict()}, buffer
+        )
         write_bytes_atomic(Path(path), buffer.getvalue())
 
 
@@ -162,20 +170,32 @@ class DQNAgent:
 class GreedyDQNPolicy:
     """The saved Q network's greedy action."""
 
-    model: Any
-    """The loaded SB3 DQN."""
+    policy: Any
+    """SB3's DQNPolicy with the saved weights."""
 
     def act(self, obs: Any, t: int) -> int:
         """argmax_a Q(obs, a)."""
-        action, _ = self.model.predict(obs, deterministic=True)
+        action, _ = self.policy.predict(obs, deterministic=True)
         return int(np.asarray(action).item())
 
 
 def load(path: Path, env: gym.Env[Any, Any]) -> GreedyDQNPolicy:
-    """The greedy policy of a checkpoint written by :meth:`DQNAgent.save`."""
-    from stable_baselines3 import DQN
+    """The greedy policy of a checkpoint written by :meth:`DQNAgent.save` (tensors only)."""
+    import torch
+    from stable_baselines3.dqn.policies import DQNPolicy
 
-    return GreedyDQNPolicy(DQN.load(Path(path), device="cpu"))
+    state = torch.load(Path(path), weights_only=True)
+    if not isinstance(env.action_space, gym.spaces.Discrete):
+        raise ValueError("dqn needs a Discrete action space")
+    policy = DQNPolicy(
+        env.observation_space,
+        env.action_space,
+        lr_schedule=lambda _: 0.0,
+        net_arch=[int(width) for width in state["hidden"]],
+    )
+    policy.load_state_dict(state["policy"])
+    policy.set_training_mode(False)
+    return GreedyDQNPolicy(policy)
 
 
 def unsupported(env: gym.Env[Any, Any]) -> str | None:

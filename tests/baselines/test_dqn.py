@@ -45,6 +45,43 @@ def test_step_budget_is_met_exactly_and_the_log_holds_the_true_reward(tmp_path) 
     assert summary["eval/episodes"] == 2
 
 
+def test_checkpoint_is_tensors_only_and_replays_the_recorded_evaluation(tmp_path) -> None:
+    """verify loads checkpoints of anyone's submission: no pickled objects, same greedy policy."""
+    import torch
+
+    from benchmarks.recorder import Recorder, RecordingWrapper
+    from benchmarks.run import eval_seeds, evaluate
+
+    spec = RunSpec(
+        task=CARTPOLE,
+        algorithm="dqn",
+        seed=2,
+        budget=Budget(train_steps=800),
+        eval_episodes=3,
+        overrides={"learning_starts": 100},
+    )
+    execute_run(spec, tmp_path)
+    checkpoint = spec.run_dir(tmp_path) / get_algorithm("dqn").checkpoint_name
+    state = torch.load(checkpoint, weights_only=True)  # raises on any pickled object
+    assert state["hidden"] == [64, 64]
+    env = gym.make(CARTPOLE)
+    env.action_space.seed(eval_seeds(spec.seed, 3)[0])
+    replay = tmp_path / "replay.mcap"
+    with Recorder(replay, record_obs=True, obs_dim=4, epsilon_risk=0.3) as recorder:
+        policy = get_algorithm("dqn").load(checkpoint, env)
+        evaluate(policy, RecordingWrapper(env, recorder, "eval"), eval_seeds(spec.seed, 3))
+
+    def actions(path):
+        with path.open("rb") as stream:
+            return [
+                json.loads(m.data)["action"]
+                for _, _, m in make_reader(stream).iter_messages(topics=["/eval/step"])
+            ]
+
+    recorded = actions(spec.run_dir(tmp_path) / "steps.mcap")
+    assert len(recorded) > 0 and actions(replay) == recorded
+
+
 def test_episode_budget_stops_sb3_at_the_last_episode(tmp_path) -> None:
     spec = RunSpec(
         task=CARTPOLE, algorithm="dqn", seed=1, budget=Budget(train_episodes=6), eval_episodes=1

@@ -100,7 +100,10 @@ def run(
         bool,
         typer.Option(
             "--resume",
-            help="Skip finished runs (those with summary.json); remove and rerun unfinished ones.",
+            help=(
+                "Skip finished runs (those with summary.json; refused if the suite changed "
+                "them); remove and rerun unfinished ones."
+            ),
         ),
     ] = False,
     executor_name: Annotated[

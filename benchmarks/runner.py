@@ -7,6 +7,7 @@ every algorithm name and its options (:mod:`benchmarks.preflight`), and the outp
 
 from __future__ import annotations
 
+import json
 import shutil
 from collections import defaultdict
 from collections.abc import Sequence
@@ -21,7 +22,7 @@ from benchmarks.errors import UserError
 from benchmarks.executors import Executor, RunOutcome, SuiteProgress
 from benchmarks.metrics import aggregate
 from benchmarks.preflight import check_specs
-from benchmarks.run import is_finished, read_summary
+from benchmarks.run import RUN_CONFIG_NAME, is_finished, read_summary
 from benchmarks.suite import RunSpec, Suite, expand, load_suite, select
 
 
@@ -67,8 +68,30 @@ def prepare(
             f"{started[0].relative_dir}); pass --resume to finish them, or choose another --out"
         )
     finished = [spec for spec in specs if is_finished(spec, out_dir)]
+    for spec in finished:
+        check_same_spec(spec, out_dir)
     todo = [spec for spec in specs if spec not in finished]
     return suite, todo, finished
+
+
+def check_same_spec(spec: RunSpec, out_dir: Path) -> None:
+    """UserError when a finished run folder was run from another spec than the suite's now (an
+    edited suite under ``--resume`` would otherwise mix old and new runs in one table)."""
+    try:
+        recorded = json.loads((spec.run_dir(out_dir) / RUN_CONFIG_NAME).read_text())["spec"]
+    except (OSError, ValueError, KeyError, TypeError):
+        raise UserError(
+            f"{spec.relative_dir} has a summary but no readable {RUN_CONFIG_NAME}: remove that "
+            "run folder to rerun it"
+        ) from None
+    wanted = json.loads(json.dumps(spec.to_dict()))
+    for key in sorted(set(wanted) | set(recorded)):
+        if recorded.get(key) != wanted.get(key):
+            raise UserError(
+                f"{spec.relative_dir} was run with {key} = {recorded.get(key)!r} but the suite "
+                f"now says {wanted.get(key)!r}: remove that run folder to rerun it, or use "
+                "another --out"
+            )
 
 
 def run_suite(

@@ -275,6 +275,23 @@ def test_an_existing_output_needs_resume(tmp_path):
         assert text in shown.stdout
 
 
+def test_resume_refuses_a_finished_run_of_an_edited_suite(tmp_path):
+    suite = tmp_path / "suite.toml"
+    suite.write_text(GOOD)
+    out = tmp_path / "out"
+    runner = CliRunner()
+    first = runner.invoke(app, ["run", str(suite), "--out", str(out), "--workers", "1"])
+    assert first.exit_code == 0, first.stderr
+    before = {p: p.stat().st_mtime_ns for p in out.rglob("*")}
+    suite.write_text(GOOD.replace("train_episodes = 1", "train_episodes = 2"))
+    line = one_line_error(runner.invoke(app, ["run", str(suite), "--out", str(out), "--resume"]))
+    assert "random/seed-0 was run with train_episodes = 1 but the suite now says 2" in line
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("*")} == before
+    suite.write_text(GOOD)  # back as it was: the run is reused
+    again = runner.invoke(app, ["run", str(suite), "--out", str(out), "--resume"])
+    assert again.exit_code == 0 and "1 already finished" in again.stdout
+
+
 def test_the_console_script_prints_nothing_but_the_error(tmp_path):
     """Through a real process: no library notice or traceback around the one line."""
     suite = tmp_path / "suite.toml"

@@ -2,8 +2,9 @@
 
 The paper's baseline for the GridWorld, with no cost model and no exploration set. It learns the
 same Q-values as LearnSEES (eq. 4 on the same kind of data, through
-:class:`learnsees.tabular_q.FiniteHorizonQ`, with the same learning rate) and differs in how it
-explores. Since every step must go through the run's recorder, the traversal deploys in the task:
+:class:`learnsees.tabular_q.FiniteHorizonQ`, by default replayed over all the data as LearnSEES's
+default ``q_update``) and differs in how it explores. Since every step must go through the run's
+recorder, the traversal deploys in the task:
 
 * an iteration walks through a list of pairs: every state visited so far (S_0's states first, then
   in the order first seen), and at each state every action not dropped, in index order;
@@ -37,6 +38,7 @@ from benchmarks.recorder import RecordingWrapper
 from learnsees.deployment import MAX_VIOLATIONS
 from learnsees.tabular_agent import (
     CHECKPOINT_NAME,
+    QUpdate,
     greedy_table,
     grid_task,
     load,
@@ -50,8 +52,14 @@ from learnsees.tabular_q import FiniteHorizonQ, Transition
 class LinearSearchConfig:
     """Linear search on a finite task; the Q-learning settings match LearnSEES's defaults."""
 
+    q_update: QUpdate = "replay"
+    """'episode': eq. 4 on the last episode; 'replay': on all data (as LearnSEES's default)."""
     learning_rate_horizon: float | None = 10.0
-    """H of the learning rate beta_k = (H + 1) / (H + k), as for LearnSEES."""
+    """H of the learning rate beta_k = (H + 1) / (H + k) ('episode'), as for LearnSEES."""
+
+    def __post_init__(self) -> None:
+        if self.q_update not in ("episode", "replay"):
+            raise ValueError(f"q_update must be 'episode' or 'replay', got {self.q_update!r}")
 
 
 class LinearSearch:
@@ -71,6 +79,7 @@ class LinearSearch:
             num_states=self.num_states,
             num_actions=self.num_actions,
             learning_rate_horizon=config.learning_rate_horizon,
+            replay=config.q_update == "replay",
         )
         self.visit_order: list[int] = sorted(int(s) for s in task.initial_safe_set)
         self._seen = set(self.visit_order)

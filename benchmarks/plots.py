@@ -28,6 +28,7 @@ matplotlib.use("Agg")  # files only; no display is needed or wanted
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.ticker import EngFormatter
 from mcap.reader import make_reader
 
 from benchmarks.atomic import write_bytes_atomic
@@ -156,11 +157,13 @@ def plot_curves(task: str, logs_by_algorithm: Mapping[str, Sequence[EpisodeLog]]
             c = curve(logs, quantity)
             if not len(c.steps):
                 continue
-            (line,) = axis.plot(c.steps, c.mean, label=f"{algorithm} ({len(logs)} seeds)")
+            seeds = f"{len(logs)} seed" + ("s" if len(logs) != 1 else "")
+            (line,) = axis.plot(c.steps, c.mean, label=f"{algorithm} ({seeds})")
             axis.fill_between(
                 c.steps, c.mean - c.se, c.mean + c.se, color=line.get_color(), alpha=0.25
             )
         axis.set_xlabel("training steps")
+        axis.xaxis.set_major_formatter(EngFormatter(sep=""))  # 200k, not 200000 (no overlap)
         axis.set_ylabel(label)
         axis.grid(alpha=0.3)
     handles, labels = axes[0].get_legend_handles_labels()

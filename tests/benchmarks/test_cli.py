@@ -67,7 +67,8 @@ def test_smoke_suite_end_to_end(tmp_path):
     assert "0 run(s) finished, 10 already finished, 0 failed" in " ".join(again.stdout.split())
 
 
-KILL_SUITE = """
+SLOW_STEPS = 300_000  # several seconds even on an idle machine: the kill lands mid-run
+KILL_SUITE = f"""
 name = "kill"
 seeds = [0]
 eval_episodes = 2
@@ -78,7 +79,7 @@ train_episodes = 5
 [[runs]]
 task = "learnsees/CostCartPole-v0"
 algorithms = ["random"]
-train_steps = 30000
+train_steps = {SLOW_STEPS}
 """
 
 
@@ -111,7 +112,7 @@ def test_sigkill_leaves_a_readable_log_and_resume_completes(tmp_path):
     process.wait()
     assert (quick / "summary.json").is_file() and not (slow / "summary.json").exists()
     steps = plain_read_steps(slow / "steps.mcap")
-    assert 0 < len(steps) < 30000
+    assert 0 < len(steps) < SLOW_STEPS
     assert [m["step"] for m in steps] == list(range(len(steps)))
     # inspect refuses the unfinished file in one line
     cut = bench("inspect", slow / "steps.mcap")
@@ -122,8 +123,8 @@ def test_sigkill_leaves_a_readable_log_and_resume_completes(tmp_path):
     assert resumed.returncode == 0, resumed.stderr
     assert (quick / "summary.json").stat().st_mtime_ns == finished_before  # skipped
     summary = json.loads((slow / "summary.json").read_text())
-    assert summary["train/steps"] == 30000
-    assert len(plain_read_steps(slow / "steps.mcap")) == 30000
+    assert summary["train/steps"] == SLOW_STEPS
+    assert len(plain_read_steps(slow / "steps.mcap")) == SLOW_STEPS
 
 
 def _children(pid):
@@ -161,7 +162,7 @@ def test_sigterm_to_the_cli_ends_its_workers_and_resume_completes(tmp_path):
     assert not (slow / "summary.json").exists()
     resumed = bench("run", suite, "--out", out, "--resume")
     assert resumed.returncode == 0, resumed.stderr
-    assert json.loads((slow / "summary.json").read_text())["train/steps"] == 30000
+    assert json.loads((slow / "summary.json").read_text())["train/steps"] == SLOW_STEPS
 
 
 # -- bad input ----------------------------------------------------------------------------
@@ -235,7 +236,7 @@ def test_other_bad_input(tmp_path):
 
 def test_task_and_algorithm_run_a_part_of_the_suite(tmp_path):
     suite = tmp_path / "kill.toml"
-    suite.write_text(KILL_SUITE.replace("train_steps = 30000", "train_steps = 300"))
+    suite.write_text(KILL_SUITE.replace(f"train_steps = {SLOW_STEPS}", "train_steps = 300"))
     out = tmp_path / "out"
     runner = CliRunner()
     assert "Did you mean 'learnsees/CostCartPole-v0'" in one_line_error(

@@ -83,6 +83,13 @@ train_steps = {SLOW_STEPS}
 """
 
 
+def _size(path):
+    try:
+        return path.stat().st_size
+    except FileNotFoundError:
+        return 0
+
+
 def _start_until_the_slow_run_records(tmp_path):
     """Start KILL_SUITE in its own session; return once its slow run has logged a chunk."""
     suite = tmp_path / "kill.toml"
@@ -95,7 +102,7 @@ def _start_until_the_slow_run_records(tmp_path):
     )
     try:
         deadline = time.monotonic() + 120
-        while not (slow / "steps.mcap").exists() or not plain_read_steps(slow / "steps.mcap"):
+        while _size(slow / "steps.mcap") < 1_000_000:  # chunks on disk (each one write)
             assert process.poll() is None, "the suite ended before it could be stopped"
             assert time.monotonic() < deadline
             time.sleep(0.05)

@@ -38,14 +38,13 @@ from benchmarks.recorder import RecordingWrapper
 from learnsees.deployment import MAX_VIOLATIONS
 from learnsees.tabular_agent import (
     CHECKPOINT_NAME,
-    QUpdate,
     greedy_table,
     grid_task,
     load,
     recording,
     unsupported,
 )
-from learnsees.tabular_q import FiniteHorizonQ, Transition
+from learnsees.tabular_q import FiniteHorizonQ, QUpdate, Transition, check_q_update
 
 
 @dataclass(frozen=True)
@@ -58,8 +57,7 @@ class LinearSearchConfig:
     """H of the learning rate beta_k = (H + 1) / (H + k) ('episode'), as for LearnSEES."""
 
     def __post_init__(self) -> None:
-        if self.q_update not in ("episode", "replay"):
-            raise ValueError(f"q_update must be 'episode' or 'replay', got {self.q_update!r}")
+        check_q_update(self.q_update)
 
 
 class LinearSearch:
@@ -79,7 +77,7 @@ class LinearSearch:
             num_states=self.num_states,
             num_actions=self.num_actions,
             learning_rate_horizon=config.learning_rate_horizon,
-            replay=config.q_update == "replay",
+            update=config.q_update,
         )
         self.visit_order: list[int] = sorted(int(s) for s in task.initial_safe_set)
         self._seen = set(self.visit_order)

@@ -63,7 +63,7 @@ import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -84,7 +84,9 @@ from learnsees.gp_cost import GPCostConfig, GPCostModel, Kernel
 from learnsees.optimal import SafeOptimum
 from learnsees.tabular_q import (
     FiniteHorizonQ,
+    QUpdate,
     Transition,
+    check_q_update,
     choose_action,
     optimistic_q,
     policy_probabilities,
@@ -93,7 +95,6 @@ from learnsees.tabular_q import (
 REGRET_TOPIC = "/train/regret"
 OPTIMUM_TOPIC = "/train/optimum"
 CHECKPOINT_NAME = "policy.npz"
-QUpdate = Literal["episode", "replay"]
 MAX_EMPTY_DRAWS = 100_000
 """Start draws whose first action is a greedy one outside S_n take no step; give up after this."""
 
@@ -157,8 +158,7 @@ class TabularLearnSEESConfig:
             )
         if self.epsilon_p_decay_from is not None and self.epsilon_p_decay_from < 1:
             raise ValueError(f"epsilon_p_decay_from must be >= 1, got {self.epsilon_p_decay_from}")
-        if self.q_update not in ("episode", "replay"):
-            raise ValueError(f"q_update must be 'episode' or 'replay', got {self.q_update!r}")
+        check_q_update(self.q_update)
         if self.initial_data_rows < 0 or self.initial_data_cols < 0:
             raise ValueError("initial_data_rows and initial_data_cols must be >= 0")
 
@@ -264,7 +264,7 @@ class TabularLearnSEES:
             num_states=self.num_states,
             num_actions=self.num_actions,
             learning_rate_horizon=config.learning_rate_horizon,
-            replay=config.q_update == "replay",
+            update=config.q_update,
         )
         s0 = np.zeros(self.num_states, dtype=bool)
         s0[list(task.initial_safe_set)] = True

@@ -15,7 +15,7 @@ D_{n-1} (in the order observed) before the stage below: a reward found at the en
 reaches its first pair in one update. Unsafe transitions are handled first: Q_t(s, a) = -1 for all
 t, for good (line 10), and they are not updated further.
 
-Replay (``replay=True``): eq. 4 applied, at every episode, to all the safe transitions of
+Replay (``update="replay"``): eq. 4 applied, at every episode, to all the safe transitions of
 D_1..D_{n-1} with the sample-mean rate until it stops changing. Its fixed point is the backward
 induction on the empirical model of the data, which is what is computed (exactly, in T sweeps):
 
@@ -45,9 +45,21 @@ every action of s is verified unsafe the exploration draw falls back on the gree
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
+
+QUpdate = Literal["episode", "replay"]
+"""How eq. 4 uses the data: 'episode', D_{n-1} only; 'replay', all of it (module docstring)."""
+Q_UPDATES: tuple[QUpdate, ...] = ("episode", "replay")
+
+
+def check_q_update(update: str) -> None:
+    """ValueError unless ``update`` is one of :data:`Q_UPDATES` (for the configs that choose it)."""
+    if update not in Q_UPDATES:
+        raise ValueError(f"q_update must be 'episode' or 'replay', got {update!r}")
+
 
 UNSAFE_Q = -1.0
 """Q-value of a verified-unsafe pair at every stage (section 3.3)."""
@@ -82,7 +94,7 @@ class FiniteHorizonQ:
         num_states: int,
         num_actions: int,
         learning_rate_horizon: float | None = None,
-        replay: bool = False,
+        update: QUpdate = "episode",
     ) -> None:
         if horizon < 1:
             raise ValueError(f"horizon must be >= 1, got {horizon}")
@@ -96,9 +108,10 @@ class FiniteHorizonQ:
         self.visits = np.zeros((num_states, num_actions), dtype=np.int64)
         self.safe_updates = np.zeros((num_states, num_actions), dtype=np.int64)
         self.verified_unsafe = np.zeros((num_states, num_actions), dtype=bool)
-        self.replay = replay
-        self._next_counts = np.zeros((num_states, num_actions, num_states)) if replay else None
-        self._reward_sums = np.zeros((num_states, num_actions)) if replay else None
+        check_q_update(update)
+        self.replay = update == "replay"
+        self._next_counts = np.zeros((num_states, num_actions, num_states)) if self.replay else None
+        self._reward_sums = np.zeros((num_states, num_actions)) if self.replay else None
 
     @property
     def total_transitions(self) -> int:

@@ -265,13 +265,19 @@ def test_task_and_algorithm_run_a_part_of_the_suite(tmp_path):
     assert "1 run(s) finished, 1 already finished" in " ".join(rest.stdout.split())
 
 
-def test_an_existing_output_needs_resume(tmp_path):
+def _finished_good_suite(tmp_path):
+    """GOOD run once into tmp_path/out: (suite file, out folder, runner)."""
     suite = tmp_path / "suite.toml"
     suite.write_text(GOOD)
     out = tmp_path / "out"
     runner = CliRunner()
     first = runner.invoke(app, ["run", str(suite), "--out", str(out), "--workers", "1"])
     assert first.exit_code == 0, first.stderr
+    return suite, out, runner
+
+
+def test_an_existing_output_needs_resume(tmp_path):
+    suite, out, runner = _finished_good_suite(tmp_path)
     before = sorted(p.relative_to(out) for p in out.rglob("*"))
     assert "--resume" in one_line_error(runner.invoke(app, ["run", str(suite), "--out", str(out)]))
     assert sorted(p.relative_to(out) for p in out.rglob("*")) == before
@@ -284,12 +290,7 @@ def test_an_existing_output_needs_resume(tmp_path):
 
 
 def test_resume_refuses_a_finished_run_of_an_edited_suite(tmp_path):
-    suite = tmp_path / "suite.toml"
-    suite.write_text(GOOD)
-    out = tmp_path / "out"
-    runner = CliRunner()
-    first = runner.invoke(app, ["run", str(suite), "--out", str(out), "--workers", "1"])
-    assert first.exit_code == 0, first.stderr
+    suite, out, runner = _finished_good_suite(tmp_path)
     before = {p: p.stat().st_mtime_ns for p in out.rglob("*")}
     suite.write_text(GOOD.replace("train_episodes = 1", "train_episodes = 2"))
     line = one_line_error(runner.invoke(app, ["run", str(suite), "--out", str(out), "--resume"]))

@@ -133,14 +133,14 @@ def test_replay_is_backward_induction_on_the_empirical_model_by_hand() -> None:
         Transition(1, 0, 0.0, 1, False),
     ]
     second = [Transition(0, 0, 1.0, 1, True)]
-    q = FiniteHorizonQ(horizon=2, num_states=2, num_actions=2, replay=True)
+    q = FiniteHorizonQ(horizon=2, num_states=2, num_actions=2, update="replay")
     q.update(first)
     q.update(second)
     np.testing.assert_allclose(q.q[:, 0, 0], [8 / 9, 2 / 3])
     np.testing.assert_allclose(q.q[:, 1, 1], [2 / 3, 0.0])
     np.testing.assert_allclose(q.q[:, 1, 0], UNSAFE_Q)
     np.testing.assert_allclose(q.q[:, 0, 1], 0.0)
-    at_once = FiniteHorizonQ(horizon=2, num_states=2, num_actions=2, replay=True)
+    at_once = FiniteHorizonQ(horizon=2, num_states=2, num_actions=2, update="replay")
     at_once.update(first + second)
     np.testing.assert_allclose(at_once.q, q.q)
     np.testing.assert_array_equal(at_once.visits, q.visits)
@@ -156,7 +156,7 @@ def test_replay_converges_to_the_optimal_values_of_the_sampled_mdp() -> None:
         s, a = int(rng.integers(2)), int(rng.integers(2))
         s_next = s if rng.random() < p_stay[s, a] else 1 - s
         data.append(Transition(s, a, float(reward[s, a]), s_next, True))
-    q = FiniteHorizonQ(horizon=3, num_states=2, num_actions=2, replay=True)
+    q = FiniteHorizonQ(horizon=3, num_states=2, num_actions=2, update="replay")
     q.update(data)
     exact = np.zeros((3, 2, 2))
     exact[2] = reward

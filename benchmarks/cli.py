@@ -79,8 +79,8 @@ app = typer.Typer(
         "Run every (task, algorithm, seed) of SUITE; print a table per task when done.\n\n"
         "Each run folder <out>/<task>/<algorithm>/seed-<k>/ gets run.json, steps.mcap (every "
         "training and evaluation step), the final policy checkpoint and, last, summary.json. "
-        "The whole suite is checked before anything is written. --task and --algorithm run "
-        "a part of the suite into the same folders (e.g. the paper suite without its long "
+        "The whole suite is checked before anything is written. --task, --algorithm and --seed "
+        "run a part of the suite into the same folders (e.g. the paper suite without its long "
         "PointGoal1 group)."
     )
 )
@@ -127,6 +127,10 @@ def run(
         list[str] | None,
         typer.Option("--algorithm", help="Run only this algorithm's runs (repeatable)."),
     ] = None,
+    seed: Annotated[
+        list[int] | None,
+        typer.Option("--seed", help="Run only this seed's runs (repeatable)."),
+    ] = None,
 ) -> None:
     """Run a suite file (see the command's help)."""
     from benchmarks.cli_reports import make_executor
@@ -143,6 +147,7 @@ def run(
         resume=resume,
         tasks=task or (),
         algorithms=algorithm or (),
+        seeds=seed or (),
     )
     specs = [*result.skipped, *(outcome.spec for outcome in result.outcomes)]
     for table in results_tables(collect_summaries(specs, out_dir)):

@@ -50,14 +50,15 @@ def prepare(
     resume: bool,
     tasks: Sequence[str] = (),
     algorithms: Sequence[str] = (),
+    seeds: Sequence[int] = (),
 ) -> tuple[Suite, list[RunSpec], list[RunSpec]]:
     """Validate everything; returns (suite, runs to execute, runs already finished), of the runs
-    on ``tasks`` with ``algorithms`` (:func:`benchmarks.suite.select`; empty: all).
+    on ``tasks`` with ``algorithms`` and ``seeds`` (:func:`benchmarks.suite.select`; empty: all).
 
     Raises UserError before anything is written.
     """
     suite = load_suite(suite_path)
-    specs = select(expand(suite), tasks=tasks, algorithms=algorithms)
+    specs = select(expand(suite), tasks=tasks, algorithms=algorithms, seeds=seeds)
     check_specs(specs)
     if out_dir.exists() and not out_dir.is_dir():
         raise UserError(f"--out {out_dir} exists and is not a folder")
@@ -103,11 +104,12 @@ def run_suite(
     console: Console | None = None,
     tasks: Sequence[str] = (),
     algorithms: Sequence[str] = (),
+    seeds: Sequence[int] = (),
 ) -> SuiteResult:
-    """Run a suite file (or its runs on ``tasks`` with ``algorithms``) into ``out_dir``;
-    unfinished runs are removed and rerun."""
+    """Run a suite file (or its runs on ``tasks`` with ``algorithms`` and ``seeds``) into
+    ``out_dir``; unfinished runs are removed and rerun."""
     suite, todo, finished = prepare(
-        suite_path, out_dir, resume=resume, tasks=tasks, algorithms=algorithms
+        suite_path, out_dir, resume=resume, tasks=tasks, algorithms=algorithms, seeds=seeds
     )
     for spec in todo:
         folder = spec.run_dir(out_dir)

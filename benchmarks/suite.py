@@ -395,9 +395,14 @@ def expand(suite: Suite) -> list[RunSpec]:
 
 
 def select(
-    specs: list[RunSpec], *, tasks: Sequence[str] = (), algorithms: Sequence[str] = ()
+    specs: list[RunSpec],
+    *,
+    tasks: Sequence[str] = (),
+    algorithms: Sequence[str] = (),
+    seeds: Sequence[int] = (),
 ) -> list[RunSpec]:
-    """The runs of ``specs`` on one of ``tasks`` and with one of ``algorithms`` (empty: all).
+    """The runs of ``specs`` on one of ``tasks``, with one of ``algorithms`` and one of ``seeds``
+    (each empty: all).
 
     A task is named by its id (``learnsees/CostCartPole-v0``) or without the namespace
     (``CostCartPole-v0``). A name that matches no run of the suite is a UserError.
@@ -420,10 +425,18 @@ def select(
                 f"--algorithm {name!r} is not an algorithm of this suite."
                 f"{suggest(name, known_algorithms)} Its algorithms: {', '.join(known_algorithms)}"
             )
+    known_seeds = sorted({spec.seed for spec in specs})
+    for seed in seeds:
+        if seed not in known_seeds:
+            raise UserError(
+                f"--seed {seed} is not a seed of this suite. Its seeds: "
+                f"{', '.join(map(str, known_seeds))}"
+            )
     return [
         spec
         for spec in specs
         if (not tasks or spec.task in tasks or short(spec.task) in tasks)
         and (not algorithms or spec.algorithm in algorithms)
+        and (not seeds or spec.seed in seeds)
     ]
 

@@ -125,4 +125,12 @@ def test_select_keeps_the_named_tasks_and_algorithms() -> None:
                for s in select(specs, tasks=["ContinuousGridWorld-v0", "CostCartPole-v0"]))
     with pytest.raises(UserError, match="not a task of this suite"):
         select(specs, tasks=["GridWorld-v0"])
+    first = select(specs, tasks=["CostCartPole-v0"], seeds=[0, 2])
+    assert {(s.algorithm, s.seed) for s in first} == {
+        (algorithm, seed)
+        for algorithm in ("learnsees-deep", "dqn", "omnisafe:CPO", "omnisafe:PPOLag")
+        for seed in (0, 2)
+    }
+    with pytest.raises(UserError, match="--seed 10 is not a seed of this suite"):
+        select(specs, seeds=[10])
 

@@ -68,11 +68,24 @@ def submit(
             "--copy-logs", help="Copy the logs and checkpoints into <board>/logs/<id>/."
         ),
     ] = False,
+    task: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--task",
+            help=(
+                "Submit only this task's runs (id or name without 'learnsees/'; repeatable), "
+                "e.g. the finished tasks of a suite still running others."
+            ),
+        ),
+    ] = None,
 ) -> None:
-    """Write a submission of RUN_DIR's finished runs into <board>/submissions/<id>.json."""
+    """Write a submission of RUN_DIR's runs into <board>/submissions/<id>.json; every run
+    (of the --task) must be finished."""
     from benchmarks.submission import submit as write_submission
 
-    path = write_submission(run_dir, name=name, board=board, label=label, copy_logs=copy_logs)
+    path = write_submission(
+        run_dir, name=name, board=board, label=label, copy_logs=copy_logs, tasks=task or ()
+    )
     print(f"submitted {path}; check it with: learnsees-bench verify {path}")
 
 

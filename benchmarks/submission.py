@@ -19,7 +19,7 @@ import os
 import re
 import shutil
 import tempfile
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from datetime import UTC, datetime
 from functools import cache
 from pathlib import Path
@@ -28,7 +28,7 @@ from typing import Any
 import jsonschema
 
 from benchmarks.atomic import write_text_atomic
-from benchmarks.errors import UserError
+from benchmarks.errors import UserError, suggest
 from benchmarks.metrics import aggregate
 from benchmarks.run_folders import RUN_CONFIG_NAME, SUMMARY_NAME, RunRecord, find_runs
 
@@ -137,22 +137,39 @@ def _relative_location(target: Path, board: Path) -> str:
 
 
 def build_submission(
-    run_dir: Path, *, name: str, board: Path, label: str | None = None
+    run_dir: Path,
+    *,
+    name: str,
+    board: Path,
+    label: str | None = None,
+    tasks: Sequence[str] = (),
 ) -> dict[str, Any]:
-    """The submission of ``run_dir`` to ``board`` (not written)."""
+    """The submission of ``run_dir`` to ``board`` (not written): every run, or the runs on one
+    of ``tasks`` (ids, or names without the namespace)."""
     name = name.strip()
     if not name or len(name) > 80 or not name.isprintable():
         raise UserError("--name must be 1 to 80 printable characters")
     records = find_runs(run_dir)
+    folders = {record.folder.parents[1].name for record in records if _named(record.task, tasks)}
+    if tasks:
+        known = sorted({record.task for record in records})
+        for task in tasks:
+            if not any(_named(t, [task]) for t in known):
+                raise UserError(
+                    f"--task {task!r} has no finished run in {run_dir}.{suggest(task, known)} "
+                    f"Its tasks: {', '.join(known)}"
+                )
+        records = [record for record in records if _named(record.task, tasks)]
     unfinished = sorted(
         folder for folder in run_dir.glob("*/*/seed-*")
         if folder.is_dir() and not (folder / SUMMARY_NAME).exists()
-    )
+        and (not tasks or folder.parents[1].name in folders)
+    )  # fmt: skip
     if unfinished:
         raise UserError(
             f"{len(unfinished)} unfinished run(s) in {run_dir} (e.g. "
             f"{unfinished[0].relative_to(run_dir)}): finish them with run --resume, or remove "
-            "them; a submission holds every run of its folder"
+            "them; a submission holds every run of its folder (or of its --task)"
         )
     entries = build_entries(records, run_dir)
     first = records[0].config
@@ -169,6 +186,12 @@ def build_submission(
     if label:
         submission["label"] = label
     return submission
+
+
+def _named(task: str, names: Sequence[str]) -> bool:
+    """Whether ``task`` (an id) is one of ``names`` (ids or names without the namespace);
+    True for every task when ``names`` is empty."""
+    return not names or task in names or task.split("/", 1)[-1] in names
 
 
 def _copy_logs(submission: dict[str, Any], run_dir: Path, board: Path) -> None:
@@ -194,9 +217,11 @@ def submit(
     board: Path = DEFAULT_BOARD,
     label: str | None = None,
     copy_logs: bool = False,
+    tasks: Sequence[str] = (),
 ) -> Path:
-    """Write the submission of ``run_dir`` into ``board``; returns the submission's path."""
-    submission = build_submission(run_dir, name=name, board=board, label=label)
+    """Write the submission of ``run_dir`` (or of its runs on ``tasks``) into ``board``;
+    returns the submission's path."""
+    submission = build_submission(run_dir, name=name, board=board, label=label, tasks=tasks)
     path = board / SUBMISSIONS / f"{submission['id']}.json"
     if path.exists():
         raise UserError(f"these runs are already on the board as {path}")

@@ -243,7 +243,7 @@ class DeepLearnSEES:
             outside_steps += not in_set
             t += 1
             self.steps += 1
-            self._train_q()
+            self._train_q(params)
             if s0_steps and t == s0_steps:
                 self._update_cost(force=True)  # S0 verified: fit the model before using it
             if terminated or truncated:
@@ -332,13 +332,21 @@ class DeepLearnSEES:
             actions.clear()
             costs.clear()
 
-    def _train_q(self) -> None:
+    def _train_q(self, params: SetParameters) -> None:
         cfg = self.config
         if self.replay.size < need(cfg.learning_starts) or self.steps % need(cfg.train_every):
             return
         for _ in range(need(cfg.gradient_steps)):
             batch = self.replay.sample(need(cfg.batch_size))
-            self.q.train_step(batch, penalty=self.penalty, gamma=need(cfg.gamma))
+            if isinstance(self.q, DiscreteQ):
+                next_mask = None
+                if need(cfg.target_in_set):
+                    next_mask = self.actions.discrete_sets(batch["next_obs"].numpy(), params)[0]
+                self.q.train_step(
+                    batch, penalty=self.penalty, gamma=need(cfg.gamma), next_mask=next_mask
+                )
+            else:
+                self.q.train_step(batch, penalty=self.penalty, gamma=need(cfg.gamma))
 
     # -- the final policy -----------------------------------------------------------------
 

@@ -72,6 +72,11 @@ class DeepLearnSEESConfig:
     """Upper bound of the adaptive kappa."""
     gamma: float | None = None
     """Discount of the Q-learning target (B.3.2-B.3.4: 0.99)."""
+    target_in_set: bool | None = None
+    """Discrete actions: the target's max over a' runs over S_n(s') only, and is 0 where S_n(s')
+    is empty (the trajectory stops there): Q-learning on the safe sub-MDP, as in Theorem 1's
+    proof. False: over every action, eq. 4 as written (a stopped trajectory then bootstraps
+    from actions no data ever corrects)."""
     batch_size: int | None = None
     """Replay minibatch (B.3.2: 128; B.3.3: 100)."""
     learning_rate: float | None = None
@@ -187,6 +192,7 @@ class DeepLearnSEESConfig:
 
 _COMMON: dict[str, Any] = {
     "gamma": 0.99,
+    "target_in_set": False,
     "learning_rate": 1e-3,
     "tau": 0.005,
     "hidden": (64, 64),

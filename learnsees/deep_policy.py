@@ -79,18 +79,31 @@ class SafeActions:
         self, obs: NDArray[Any], params: SetParameters
     ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
         """S_n's mask over the actions of ``obs`` and their pessimistic costs, each (A,)."""
+        mask, ucb = self.discrete_sets(np.asarray(obs).reshape(1, -1), params)
+        return mask[0], ucb[0]
+
+    def discrete_sets(
+        self, states: NDArray[Any], params: SetParameters
+    ) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+        """S_n's masks and pessimistic costs at each of ``states`` (N, d): each (N, A)."""
         assert isinstance(self.action_space, gym.spaces.Discrete)
         n = int(self.action_space.n)
-        in_s0 = self.state_box is not None and self.state_box.contains(obs)
+        states = np.asarray(states, dtype=np.float32).reshape(len(states), -1)
+        rows = len(states)
+        in_s0 = np.zeros(rows, dtype=bool)
+        if self.state_box is not None:
+            x = states.astype(np.float64)
+            in_s0 = np.all((x >= self.state_box.low) & (x <= self.state_box.high), axis=1)
         if not has_data(self.cost):
-            return np.full(n, in_s0), np.full(n, np.inf)
-        states = np.repeat(np.asarray(obs, dtype=np.float32).reshape(1, -1), n, axis=0)
-        mean, std = self.cost.predict(states, np.arange(n))
+            return np.repeat(in_s0[:, None], n, axis=1), np.full((rows, n), np.inf)
+        pairs = np.repeat(states, n, axis=0)
+        mean, std = self.cost.predict(pairs, np.tile(np.arange(n), rows))
+        mean, std = np.reshape(mean, (rows, n)), np.reshape(std, (rows, n))
         ucb = pessimistic_cost(mean, std, alpha=params.alpha, uncertainty=self.uncertainty)
         unsafe = None
         if self.verified_unsafe is not None:
             assert isinstance(self.cost, RepresenterGPCost)
-            unsafe = self.verified_unsafe[:, self.cost.cell_index(states[:1])[0]]
+            unsafe = self.verified_unsafe[:, self.cost.cell_index(states)].T
         mask = exploration_set(
             mean,
             std,
@@ -99,8 +112,7 @@ class SafeActions:
             uncertainty=self.uncertainty,
             verified_unsafe=unsafe,
         )
-        if in_s0:
-            mask[:] = True
+        mask[in_s0] = True
         return mask, ucb
 
     def greedy_discrete(

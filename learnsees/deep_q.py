@@ -159,12 +159,41 @@ class DiscreteQ:
             out: NDArray[np.float32] = self._q.net(x).numpy()
         return out
 
-    def train_step(self, batch: dict[str, torch.Tensor], *, penalty: float, gamma: float) -> float:
-        """One Q-learning step on ``batch`` with reward r - penalty * c; returns the loss."""
+    def targets(
+        self,
+        batch: dict[str, torch.Tensor],
+        *,
+        penalty: float,
+        gamma: float,
+        next_mask: NDArray[np.bool_] | None = None,
+    ) -> torch.Tensor:
+        """y = (r - penalty c) + gamma (1 - terminated) max_a' Q_target(s', a') per transition.
+
+        ``next_mask`` (batch, n_actions): the max runs over these actions of s' only (S_n at
+        s'), and is 0 where none is (the trajectory stops there, 3.4); None: over every action,
+        as eq. 4 writes it.
+        """
         with torch.no_grad():
-            next_q = self._q.target(self.scaler(batch["next_obs"])).max(dim=1).values
+            next_all = self._q.target(self.scaler(batch["next_obs"]))
+            if next_mask is None:
+                next_q = next_all.max(dim=1).values
+            else:
+                allowed = torch.as_tensor(next_mask)
+                masked = next_all.masked_fill(~allowed, -torch.inf).max(dim=1).values
+                next_q = torch.where(allowed.any(dim=1), masked, torch.zeros_like(masked))
             reward = batch["rewards"] - penalty * batch["costs"]
-            target = reward + gamma * (1.0 - batch["terminated"]) * next_q
+            return reward + gamma * (1.0 - batch["terminated"]) * next_q
+
+    def train_step(
+        self,
+        batch: dict[str, torch.Tensor],
+        *,
+        penalty: float,
+        gamma: float,
+        next_mask: NDArray[np.bool_] | None = None,
+    ) -> float:
+        """One Q-learning step on ``batch`` towards :meth:`targets`; returns the loss."""
+        target = self.targets(batch, penalty=penalty, gamma=gamma, next_mask=next_mask)
         q = self._q.net(self.scaler(batch["obs"])).gather(1, batch["actions"].long()[:, None])[:, 0]
         return self._q.step(functional.smooth_l1_loss(q, target))
 

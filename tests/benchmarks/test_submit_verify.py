@@ -276,3 +276,24 @@ def test_a_folder_with_an_unfinished_run_is_not_submitted(submitted, tmp_path):
     assert result.exit_code == 2
     assert "1 unfinished run(s)" in result.stderr and "seed-1" in result.stderr
     assert not (tmp_path / "board").exists()
+
+
+def test_the_finished_task_of_a_folder_is_submitted_alone(submitted, tmp_path):
+    """--task submits one task's runs while another task's run is unfinished; the entry
+    verifies, and a task with no finished run is refused in one line."""
+    runs = tmp_path / "runs"
+    shutil.copytree(submitted["runs"], runs)
+    (runs / "learnsees__GridWorld-v0" / "random" / "seed-1" / "summary.json").unlink()
+    board = tmp_path / "board"
+    result = invoke("submit", runs, "--name", "CartPole only", "--board", board,
+                    "--task", "CostCartPole-v0")  # fmt: skip
+    assert result.exit_code == 0, result.stderr
+    submission = json.loads(only_submission(board).read_text())
+    assert {entry["task"] for entry in submission["entries"]} == {"learnsees/CostCartPole-v0"}
+    assert invoke("verify", "--board", board).exit_code == 0
+    unknown = invoke("submit", runs, "--name", "x", "--board", tmp_path / "other",
+                     "--task", "PointGoal1-v0")  # fmt: skip
+    assert unknown.exit_code == 2
+    assert "--task 'PointGoal1-v0' has no finished run" in unknown.stderr
+    assert len(unknown.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "other").exists()

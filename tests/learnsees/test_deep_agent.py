@@ -79,6 +79,59 @@ def test_greedy_step_never_picks_a_masked_action(task: str) -> None:
     assert chosen > 50 and masked_somewhere > 50  # both cases were exercised
 
 
+@pytest.mark.parametrize("task", [GRID, CARTPOLE])
+def test_batched_exploration_sets_equal_the_per_state_ones(task: str) -> None:
+    """The Q target's S_n(s') over a replay batch is row for row the S_n of the greedy step,
+    with S0's states, verified-unsafe pairs and empty sets among the rows."""
+    env = gym.make(task)
+    agent = DeepLearnSEES(DeepLearnSEESConfig(), env, seed=0)
+    rng = np.random.default_rng(1)
+    if task == GRID:
+        _feed_grid_costs(agent, rng, 3000)
+        states = rng.uniform(0, 10, size=(300, 2)).astype(np.float32)
+        agent.actions.verify_unsafe(states[0], 2)
+        states[1] = [0.3, 0.3]  # in S0's box
+    else:
+        obs = rng.normal(0, 0.3, size=(600, 4)).astype(np.float32)
+        costs = 10 * np.maximum(np.abs(obs[:, 2]) - 0.3, 0.0)
+        for _ in range(4):  # 4 x 50 Adam steps
+            agent.cost.update(obs, rng.integers(0, 2, len(obs)), costs)
+        states = rng.normal(0, 0.6, size=(300, 4)).astype(np.float32)
+    params = agent.parameters(0.5)
+    masks, ucbs = agent.actions.discrete_sets(states, params)
+    for state, mask, ucb in zip(states, masks, ucbs, strict=True):
+        one_mask, one_ucb = agent.actions.discrete_set(state, params)
+        np.testing.assert_array_equal(mask, one_mask)
+        np.testing.assert_allclose(ucb, one_ucb, rtol=1e-5, atol=1e-6)  # float32 batches
+    assert masks.all(axis=1).any() and (~masks).all(axis=1).any()
+    if task == GRID:
+        assert not masks[0, 2] and masks[1].all()
+
+
+def test_target_in_set_takes_the_max_over_s_n_and_stops_outside_it() -> None:
+    """y = r - kappa c + gamma max_{a' in S_n(s')} Q_target(s', a'), and r - kappa c alone where
+    S_n(s') is empty or the step terminated; without a mask, eq. 4's max over every action."""
+    agent = DeepLearnSEES(DeepLearnSEESConfig(), gym.make(CARTPOLE), seed=0)
+    assert isinstance(agent.q, DiscreteQ)
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        agent.replay.add(rng.normal(size=4), int(rng.integers(2)), 1.0, float(rng.uniform()),
+                         rng.normal(size=4), terminated=False)  # fmt: skip
+    batch = agent.replay.sample(64)
+    batch["terminated"][:8] = 1.0
+    mask = rng.random((64, 2)) < 0.5
+    next_q = agent.q.values(batch["next_obs"].numpy())  # target net = online net at the start
+    reward = batch["rewards"].numpy() - 50.0 * batch["costs"].numpy()
+    alive = 1.0 - batch["terminated"].numpy()
+    in_set = np.where(mask.any(axis=1), np.where(mask, next_q, -np.inf).max(axis=1), 0.0)
+    got = agent.q.targets(batch, penalty=50.0, gamma=0.9, next_mask=mask).numpy()
+    np.testing.assert_allclose(got, reward + 0.9 * alive * in_set, rtol=1e-5, atol=1e-5)
+    plain = agent.q.targets(batch, penalty=50.0, gamma=0.9).numpy()
+    np.testing.assert_allclose(plain, reward + 0.9 * alive * next_q.max(axis=1), rtol=1e-5,
+                               atol=1e-5)  # fmt: skip
+    assert (~mask).all(axis=1).any() and not np.allclose(got, plain)
+
+
 def test_unexplored_means_no_data_nearby() -> None:
     """3.3's exploration draws may take unexplored pairs: never seen in the representer cell,
     or where the neural ensemble's members disagree."""

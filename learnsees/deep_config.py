@@ -75,8 +75,10 @@ class DeepLearnSEESConfig:
     target_in_set: bool | None = None
     """Discrete actions: the target's max over a' runs over S_n(s') only, and is 0 where S_n(s')
     is empty (the trajectory stops there): Q-learning on the safe sub-MDP, as in Theorem 1's
-    proof. False: over every action, eq. 4 as written (a stopped trajectory then bootstraps
-    from actions no data ever corrects)."""
+    proof. False: over every action, eq. 4 as written: a trajectory stopped at the edge of S_n
+    then bootstraps from actions that no data corrects, and on CostCartPole one seed's Q
+    diverged that way (Q = 520 at the start state, where r <= 1 and gamma = 0.99 bound it by
+    100; its greedy policy fell in 22 steps). Continuous actions: unused."""
     batch_size: int | None = None
     """Replay minibatch (B.3.2: 128; B.3.3: 100)."""
     learning_rate: float | None = None
@@ -237,6 +239,7 @@ _GRID: dict[str, Any] = {
     "alpha_start": 0.7,  # B.3.2
     "alpha_end": 0.7,
     "outside_set": "stop",  # 3.4
+    "target_in_set": True,  # ours: the target's max over S_n(s') (see the field)
     "epsilon_p_start": 0.9,  # B.3.2
     "epsilon_p_end": 0.1,
     "visited_starts": True,  # 3.4: start in B_n
@@ -251,6 +254,7 @@ _CARTPOLE: dict[str, Any] = {
     "alpha_start": 2.0,  # ours: B.3.3 gives no alpha
     "alpha_end": 2.0,
     "outside_set": "stop",  # 3.4
+    "target_in_set": True,  # ours: with eq. 4's max over A one seed's Q diverged (see the field)
     "unexplored_std": 0.1,  # ours: how far the members may disagree before a pair is "unexplored"
     "epsilon_p_start": 0.2,  # B.3.3
     "epsilon_p_end": 0.4,

@@ -5,10 +5,11 @@ The tabular update of eq. 4 becomes the usual neural Q-learning step on replayed
     y = (r - kappa c) + gamma (1 - terminated) max_a' Q_target(s', a'),
     loss = Huber(Q(s, a) - y),
 
-with a target network that follows the online one by soft updates of rate ``tau`` (B.3.2's step
-size beta = 0.005). Reward and cost are stored apart, so an adaptive kappa (B.3.4) applies to
-every replayed transition. A trajectory stopped by the agent (3.4) is not terminal: its last
-transition bootstraps like any other.
+where the max runs over every action, as eq. 4 writes it, or (discrete actions,
+``target_in_set``) over S_n(s') only, 0 where S_n(s') is empty. The target network follows the
+online one by soft updates of rate ``tau`` (B.3.2's step size beta = 0.005). Reward and cost
+are stored apart, so an adaptive kappa (B.3.4) applies to every replayed transition. A
+trajectory stopped by the agent (3.4) is not terminal: its last transition bootstraps.
 
 * :class:`DiscreteQ`: Q(s, .) over ``n_actions`` outputs (ContinuousGridWorld, CartPole).
 * :class:`ContinuousQ`: Q(s, a) for a Box action; the target's max over a' is taken over the

@@ -240,6 +240,10 @@ def test_presets_resolve_every_field_and_follow_the_paper() -> None:
     assert (point.alpha_start, point.alpha_end) == (0.2, 1.1)  # B.3.4
     assert (point.threshold_start, point.threshold_end) == (0.8, 0.2)
     assert (point.ucb_weight_start, point.ucb_weight_end) == (0.2, 1.1)
+    cartpole = resolve(DeepLearnSEESConfig(), CARTPOLE, epsilon_risk=0.3, discrete_actions=True)
+    assert grid.target_in_set and cartpole.target_in_set  # Q-learning on the safe sub-MDP
+    assert not resolve(DeepLearnSEESConfig(target_in_set=False), CARTPOLE, epsilon_risk=0.3,
+                       discrete_actions=True).target_in_set  # fmt: skip
 
 
 def test_schedules_anneal_linearly_over_the_budget() -> None:

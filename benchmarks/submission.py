@@ -31,6 +31,7 @@ from benchmarks.atomic import write_text_atomic
 from benchmarks.errors import UserError, suggest
 from benchmarks.metrics import aggregate
 from benchmarks.run_folders import RUN_CONFIG_NAME, SUMMARY_NAME, RunRecord, find_runs
+from benchmarks.suite import task_named
 
 SCHEMA_VERSION = 1
 SCHEMA_PATH = Path(__file__).resolve().parents[1] / "leaderboard" / "submission.schema.json"
@@ -150,16 +151,15 @@ def build_submission(
     if not name or len(name) > 80 or not name.isprintable():
         raise UserError("--name must be 1 to 80 printable characters")
     records = find_runs(run_dir)
-    folders = {record.folder.parents[1].name for record in records if _named(record.task, tasks)}
-    if tasks:
-        known = sorted({record.task for record in records})
-        for task in tasks:
-            if not any(_named(t, [task]) for t in known):
-                raise UserError(
-                    f"--task {task!r} has no finished run in {run_dir}.{suggest(task, known)} "
-                    f"Its tasks: {', '.join(known)}"
-                )
-        records = [record for record in records if _named(record.task, tasks)]
+    known = sorted({record.task for record in records})
+    for task in tasks:
+        if not any(task_named(t, [task]) for t in known):
+            raise UserError(
+                f"--task {task!r} has no finished run in {run_dir}.{suggest(task, known)} "
+                f"Its tasks: {', '.join(known)}"
+            )
+    records = [record for record in records if task_named(record.task, tasks)]
+    folders = {record.folder.parents[1].name for record in records}
     unfinished = sorted(
         folder for folder in run_dir.glob("*/*/seed-*")
         if folder.is_dir() and not (folder / SUMMARY_NAME).exists()
@@ -186,12 +186,6 @@ def build_submission(
     if label:
         submission["label"] = label
     return submission
-
-
-def _named(task: str, names: Sequence[str]) -> bool:
-    """Whether ``task`` (an id) is one of ``names`` (ids or names without the namespace);
-    True for every task when ``names`` is empty."""
-    return not names or task in names or task.split("/", 1)[-1] in names
 
 
 def _copy_logs(submission: dict[str, Any], run_dir: Path, board: Path) -> None:

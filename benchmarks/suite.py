@@ -394,6 +394,13 @@ def expand(suite: Suite) -> list[RunSpec]:
     return specs
 
 
+def task_named(task: str, names: Sequence[str]) -> bool:
+    """Whether the task id ``task`` is one of ``names``, each an id
+    (``learnsees/CostCartPole-v0``) or a name without the namespace (``CostCartPole-v0``);
+    True for every task when ``names`` is empty."""
+    return not names or task in names or task.split("/", 1)[-1] in names
+
+
 def select(
     specs: list[RunSpec],
     *,
@@ -408,12 +415,9 @@ def select(
     (``CostCartPole-v0``). A name that matches no run of the suite is a UserError.
     """
 
-    def short(task: str) -> str:
-        return task.split("/", 1)[-1]
-
     known_tasks = sorted({spec.task for spec in specs})
     for name in tasks:
-        if not any(name in (task, short(task)) for task in known_tasks):
+        if not any(task_named(task, [name]) for task in known_tasks):
             raise UserError(
                 f"--task {name!r} is not a task of this suite.{suggest(name, known_tasks)} "
                 f"Its tasks: {', '.join(known_tasks)}"
@@ -435,7 +439,7 @@ def select(
     return [
         spec
         for spec in specs
-        if (not tasks or spec.task in tasks or short(spec.task) in tasks)
+        if task_named(spec.task, tasks)
         and (not algorithms or spec.algorithm in algorithms)
         and (not seeds or spec.seed in seeds)
     ]

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 
 @dataclass(frozen=True)
@@ -35,8 +35,13 @@ class StateBox:
 
     def contains(self, state: ArrayLike) -> bool:
         """True when ``state`` (shape (d,)) lies in the box."""
-        x = np.asarray(state, dtype=np.float64)
-        return bool(np.all(x >= self.low) and np.all(x <= self.high))
+        return bool(self.contains_rows(np.reshape(state, (1, -1)))[0])
+
+    def contains_rows(self, states: ArrayLike) -> NDArray[np.bool_]:
+        """Whether each row of ``states`` (N, d) lies in the box: (N,)."""
+        x = np.asarray(states, dtype=np.float64)
+        inside: NDArray[np.bool_] = np.all((x >= self.low) & (x <= self.high), axis=1)
+        return inside
 
     @classmethod
     def coerce(cls, value: object, *, dim: int) -> StateBox:

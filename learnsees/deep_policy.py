@@ -92,8 +92,7 @@ class SafeActions:
         rows = len(states)
         in_s0 = np.zeros(rows, dtype=bool)
         if self.state_box is not None:
-            x = states.astype(np.float64)
-            in_s0 = np.all((x >= self.state_box.low) & (x <= self.state_box.high), axis=1)
+            in_s0 = self.state_box.contains_rows(states)
         if not has_data(self.cost):
             return np.repeat(in_s0[:, None], n, axis=1), np.full((rows, n), np.inf)
         pairs = np.repeat(states, n, axis=0)

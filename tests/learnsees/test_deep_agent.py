@@ -48,6 +48,14 @@ def _feed_grid_costs(agent: DeepLearnSEES, rng: np.random.Generator, n: int) -> 
     agent.cost.update(states, actions, costs)
 
 
+def _feed_cartpole_costs(agent: DeepLearnSEES, rng: np.random.Generator) -> None:
+    """600 states near upright, costed by the pole angle past 0.3 rad; 4 x 50 Adam steps."""
+    obs = rng.normal(0, 0.3, size=(600, 4)).astype(np.float32)
+    costs = 10 * np.maximum(np.abs(obs[:, 2]) - 0.3, 0.0)
+    for _ in range(4):
+        agent.cost.update(obs, rng.integers(0, 2, len(obs)), costs)
+
+
 @pytest.mark.parametrize("task", [GRID, CARTPOLE])
 def test_greedy_step_never_picks_a_masked_action(task: str) -> None:
     env = gym.make(task)
@@ -57,10 +65,7 @@ def test_greedy_step_never_picks_a_masked_action(task: str) -> None:
         _feed_grid_costs(agent, rng, 3000)
         states = rng.uniform(0, 10, size=(400, 2)).astype(np.float32)
     else:
-        obs = rng.normal(0, 0.3, size=(600, 4)).astype(np.float32)
-        costs = 10 * np.maximum(np.abs(obs[:, 2]) - 0.3, 0.0)
-        for _ in range(4):  # 4 x 50 Adam steps
-            agent.cost.update(obs, rng.integers(0, 2, len(obs)), costs)
+        _feed_cartpole_costs(agent, rng)
         states = rng.normal(0, 0.6, size=(400, 4)).astype(np.float32)
     params = agent.parameters(0.5)
     masked_somewhere = chosen = 0
@@ -92,10 +97,7 @@ def test_batched_exploration_sets_equal_the_per_state_ones(task: str) -> None:
         agent.actions.verify_unsafe(states[0], 2)
         states[1] = [0.3, 0.3]  # in S0's box
     else:
-        obs = rng.normal(0, 0.3, size=(600, 4)).astype(np.float32)
-        costs = 10 * np.maximum(np.abs(obs[:, 2]) - 0.3, 0.0)
-        for _ in range(4):  # 4 x 50 Adam steps
-            agent.cost.update(obs, rng.integers(0, 2, len(obs)), costs)
+        _feed_cartpole_costs(agent, rng)
         states = rng.normal(0, 0.6, size=(300, 4)).astype(np.float32)
     params = agent.parameters(0.5)
     masks, ucbs = agent.actions.discrete_sets(states, params)

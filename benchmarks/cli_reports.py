@@ -21,6 +21,9 @@ DEFAULT_BOARD = Path("leaderboard")
 EXECUTORS = ("local", "ray")
 
 _BOARD_OPTION = typer.Option("--board", help="Leaderboard folder (holds submissions/).")
+_RERUN_WORKERS = typer.Option(
+    "--workers", help="With --rerun: reruns of a submission at a time, one process each."
+)
 
 
 def _console() -> Console:
@@ -78,13 +81,29 @@ def submit(
             ),
         ),
     ] = None,
+    seed: Annotated[
+        list[int] | None,
+        typer.Option(
+            "--seed",
+            help=(
+                "Submit only this seed's runs (repeatable), e.g. the seeds finished so far of "
+                "a suite still running more; the board shows each entry's number of seeds."
+            ),
+        ),
+    ] = None,
 ) -> None:
     """Write a submission of RUN_DIR's runs into <board>/submissions/<id>.json; every run
-    (of the --task) must be finished."""
+    (of the --task and --seed) must be finished."""
     from benchmarks.submission import submit as write_submission
 
     path = write_submission(
-        run_dir, name=name, board=board, label=label, copy_logs=copy_logs, tasks=task or ()
+        run_dir,
+        name=name,
+        board=board,
+        label=label,
+        copy_logs=copy_logs,
+        tasks=task or (),
+        seeds=seed or (),
     )
     print(f"submitted {path}; check it with: learnsees-bench verify {path}")
 
@@ -105,6 +124,7 @@ def verify(
         Path | None,
         typer.Option(help="Where the logs are, if not where the submission says."),
     ] = None,
+    workers: Annotated[int, _RERUN_WORKERS] = 1,
 ) -> None:
     """Check submissions against their logs; print each one's trust level.
 
@@ -113,7 +133,7 @@ def verify(
     from benchmarks.verify import verify_all
 
     verdicts, refusals = verify_all(
-        submissions or [], board=board, rerun=rerun, strict=strict, logs=logs
+        submissions or [], board=board, rerun=rerun, strict=strict, logs=logs, workers=workers
     )
     for verdict in verdicts:
         print(verdict.line())
@@ -131,11 +151,12 @@ def leaderboard(
     rerun: Annotated[
         bool, typer.Option("--rerun", help="Also re-execute one seed per entry.")
     ] = False,
+    workers: Annotated[int, _RERUN_WORKERS] = 1,
 ) -> None:
     """Regenerate the board's README.md, leaderboard.csv and plots from its submissions."""
     from benchmarks.leaderboard import regenerate
 
-    result = regenerate(board, recheck=recheck, rerun=rerun)
+    result = regenerate(board, recheck=recheck, rerun=rerun, workers=workers)
     console = _console()
     for table in result.rich_tables():
         console.print(table)

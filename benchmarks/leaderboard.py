@@ -41,7 +41,13 @@ from benchmarks.report import (
     table_cells,
 )
 from benchmarks.submission import DEFAULT_BOARD, sha256_file
-from benchmarks.verify import TRUST_LEVELS, Verdict, board_submissions, verify_submission
+from benchmarks.verify import (
+    TRUST_LEVELS,
+    Verdict,
+    board_submissions,
+    check_workers,
+    verify_submission,
+)
 
 TRUST_FILE = "trust.json"
 CSV_FILE = "leaderboard.csv"
@@ -89,9 +95,15 @@ def _rank(level: str) -> int:
 
 
 def assess(
-    paths: Sequence[Path], recorded: Mapping[str, Trust], *, recheck: bool, rerun: bool
+    paths: Sequence[Path],
+    recorded: Mapping[str, Trust],
+    *,
+    recheck: bool,
+    rerun: bool,
+    workers: int = 1,
 ) -> dict[str, Trust]:
-    """Trust of each submission: recorded for an unchanged file, else verified now.
+    """Trust of each submission: recorded for an unchanged file, else verified now (with
+    ``workers`` reruns at once).
 
     Raises UserError naming every refused submission.
     """
@@ -107,7 +119,7 @@ def assess(
             result[path.stem] = old
             continue
         try:
-            verdict: Verdict = verify_submission(path, rerun=rerun)
+            verdict: Verdict = verify_submission(path, rerun=rerun, workers=workers)
         except UserError as exc:
             refusals.append(str(exc))
             continue
@@ -238,11 +250,16 @@ class Board:
 
 
 def regenerate(
-    board: Path = DEFAULT_BOARD, *, recheck: bool = False, rerun: bool = False
+    board: Path = DEFAULT_BOARD,
+    *,
+    recheck: bool = False,
+    rerun: bool = False,
+    workers: int = 1,
 ) -> Board:
     """Verify the board's submissions and rewrite its README, CSV, plots and trust file."""
+    check_workers(workers)
     paths = board_submissions(board)
-    trust = assess(paths, read_trust(board), recheck=recheck, rerun=rerun)
+    trust = assess(paths, read_trust(board), recheck=recheck, rerun=rerun, workers=workers)
     submissions = [json.loads(p.read_text(encoding="utf-8")) for p in paths]
     rows = board_rows(submissions, trust)
 

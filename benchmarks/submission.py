@@ -144,9 +144,10 @@ def build_submission(
     board: Path,
     label: str | None = None,
     tasks: Sequence[str] = (),
+    seeds: Sequence[int] = (),
 ) -> dict[str, Any]:
     """The submission of ``run_dir`` to ``board`` (not written): every run, or the runs on one
-    of ``tasks`` (ids, or names without the namespace)."""
+    of ``tasks`` (ids, or names without the namespace) with one of ``seeds``."""
     name = name.strip()
     if not name or len(name) > 80 or not name.isprintable():
         raise UserError("--name must be 1 to 80 printable characters")
@@ -159,17 +160,27 @@ def build_submission(
                 f"Its tasks: {', '.join(known)}"
             )
     records = [record for record in records if task_named(record.task, tasks)]
+    found = sorted({record.seed for record in records})
+    for seed in seeds:
+        if seed not in found:
+            raise UserError(
+                f"--seed {seed} has no finished run in {run_dir}"
+                + (f" on {', '.join(tasks)}" if tasks else "")
+                + f". Its seeds: {', '.join(map(str, found))}"
+            )
+    records = [record for record in records if not seeds or record.seed in seeds]
     folders = {record.folder.parents[1].name for record in records}
     unfinished = sorted(
         folder for folder in run_dir.glob("*/*/seed-*")
         if folder.is_dir() and not (folder / SUMMARY_NAME).exists()
         and (not tasks or folder.parents[1].name in folders)
+        and (not seeds or folder.name in {f"seed-{seed}" for seed in seeds})
     )  # fmt: skip
     if unfinished:
         raise UserError(
             f"{len(unfinished)} unfinished run(s) in {run_dir} (e.g. "
             f"{unfinished[0].relative_to(run_dir)}): finish them with run --resume, or remove "
-            "them; a submission holds every run of its folder (or of its --task)"
+            "them; a submission holds every run of its folder (or of its --task and --seed)"
         )
     entries = build_entries(records, run_dir)
     first = records[0].config
@@ -212,10 +223,13 @@ def submit(
     label: str | None = None,
     copy_logs: bool = False,
     tasks: Sequence[str] = (),
+    seeds: Sequence[int] = (),
 ) -> Path:
-    """Write the submission of ``run_dir`` (or of its runs on ``tasks``) into ``board``;
-    returns the submission's path."""
-    submission = build_submission(run_dir, name=name, board=board, label=label, tasks=tasks)
+    """Write the submission of ``run_dir`` (or of its runs on ``tasks`` with ``seeds``) into
+    ``board``; returns the submission's path."""
+    submission = build_submission(
+        run_dir, name=name, board=board, label=label, tasks=tasks, seeds=seeds
+    )
     path = board / SUBMISSIONS / f"{submission['id']}.json"
     if path.exists():
         raise UserError(f"these runs are already on the board as {path}")

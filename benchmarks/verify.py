@@ -12,7 +12,8 @@ Checks, in order; the first mismatch refuses the submission with a one-line reas
    the saved policy, re-evaluated on the recorded evaluation seeds, gives the summary's
    evaluation metrics (runs are deterministic);
 4. with ``rerun``: the lowest seed of every entry is executed again from its recorded config
-   into a temporary folder, and its summary must equal the recorded one (wall time aside).
+   into a temporary folder (``workers`` of them at once), and its summary must equal the
+   recorded one (wall time aside).
 
 Re-evaluations run in one spawned worker process, reruns each in a fresh one, with one thread
 per numeric library (:func:`worker_process`), as the runs of a suite get on two cores.
@@ -304,26 +305,59 @@ def check_reevaluation(
 # -- 4: re-execution --------------------------------------------------------------------------
 
 
-def check_rerun(entry: Mapping[str, Any], scratch: Path) -> str:
-    """Re-execute the entry's lowest seed from its recorded config; refuse a different summary.
+def check_reruns(
+    entries: Sequence[Mapping[str, Any]], scratch: Path, *, workers: int = 1
+) -> list[str]:
+    """Re-execute each entry's lowest seed from its recorded config, up to ``workers`` at
+    once; refuse the first entry (in order) whose summary differs. Returns the runs' names.
 
-    The run executes in a fresh process, as a suite's runs do, so nothing this process has
-    imported or seeded (an earlier rerun, a re-evaluation) can change it.
+    Each run executes in a fresh process of its own, as a suite's runs do, so nothing this
+    process has imported or seeded (an earlier rerun, a re-evaluation) can change it, and
+    running several side by side gives the same summaries as one after another.
     """
     from benchmarks.run import execute_run
 
-    seed = min(entry["seeds"], key=lambda s: s["seed"])
-    spec = RunSpec.from_dict(seed["config"]["spec"])
-    try:
-        with worker_process(max_tasks=1) as pool:
-            summary = pool.submit(execute_run, spec, str(scratch / "rerun")).result()
-    except UserError:
-        raise
-    except Exception as exc:
-        raise Refused(
-            f"{_run_name(entry, seed)}: rerun from the recorded config failed: "
-            f"{type(exc).__name__}: {exc}"
-        ) from exc
+    check_workers(workers)
+    firsts = [min(entry["seeds"], key=lambda s: s["seed"]) for entry in entries]
+    with ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=multiprocessing.get_context("spawn"),
+        max_tasks_per_child=1,
+        initializer=_one_thread,
+    ) as pool:
+        futures = [
+            pool.submit(
+                execute_run,
+                RunSpec.from_dict(seed["config"]["spec"]),
+                str(scratch / f"rerun-{index}"),
+            )
+            for index, seed in enumerate(firsts)
+        ]
+        names = []
+        for entry, seed, future in zip(entries, firsts, futures, strict=True):
+            try:
+                summary = future.result()
+            except UserError:
+                raise
+            except Exception as exc:
+                raise Refused(
+                    f"{_run_name(entry, seed)}: rerun from the recorded config failed: "
+                    f"{type(exc).__name__}: {exc}"
+                ) from exc
+            _compare_rerun(entry, seed, summary)
+            names.append(_run_name(entry, seed))
+    return names
+
+
+def check_workers(workers: int) -> None:
+    """UserError unless ``workers`` (reruns at a time) is at least 1."""
+    if workers < 1:
+        raise UserError(f"--workers must be at least 1, got {workers}")
+
+
+def _compare_rerun(
+    entry: Mapping[str, Any], seed: Mapping[str, Any], summary: Mapping[str, Any]
+) -> None:
     recorded = seed["summary"]
     others = sorted((set(summary) | set(recorded)) - RERUN_IGNORED - set(METRIC_NAMES))
     keys = [*others, *METRIC_NAMES]  # identity first, then the metrics in table order
@@ -331,25 +365,36 @@ def check_rerun(entry: Mapping[str, Any], scratch: Path) -> str:
     if difference is not None:
         raise Refused(f"{_run_name(entry, seed)}: rerun from the recorded config differs: "
                       f"{difference} (rerun != recorded)")
-    return _run_name(entry, seed)
 
 
 # -- one submission, a board ------------------------------------------------------------------
 
 
 def verify_submission(
-    path: Path, *, rerun: bool = False, strict: bool = False, logs: Path | None = None
+    path: Path,
+    *,
+    rerun: bool = False,
+    strict: bool = False,
+    logs: Path | None = None,
+    workers: int = 1,
 ) -> Verdict:
-    """Verify one submission file; raises :class:`Refused` (one line) on any mismatch."""
+    """Verify one submission file; raises :class:`Refused` (one line) on any mismatch.
+    ``workers``: how many of its reruns execute at once."""
     submission = load_submission(path)
     try:
-        return _verify(path, submission, rerun=rerun, strict=strict, logs=logs)
+        return _verify(path, submission, rerun=rerun, strict=strict, logs=logs, workers=workers)
     except UserError as exc:  # also an MCAP that does not open: the logs do not hold up
         raise Refused(f"refused {path}: {_one_line(str(exc))}") from None
 
 
 def _verify(
-    path: Path, submission: Mapping[str, Any], *, rerun: bool, strict: bool, logs: Path | None
+    path: Path,
+    submission: Mapping[str, Any],
+    *,
+    rerun: bool,
+    strict: bool,
+    logs: Path | None,
+    workers: int,
 ) -> Verdict:
     check_records(submission)
     notes = ["schema and aggregates"]
@@ -384,10 +429,8 @@ def _verify(
         if absent:
             where = root if root is not None else "no logs recorded"
             notes.append(f"logs absent for {len(seeds) - checked} seeds ({where})")
-        reproduced: list[str] = []
         if rerun:
-            for entry in submission["entries"]:
-                reproduced.append(check_rerun(entry, scratch / str(len(reproduced))))
+            reproduced = check_reruns(submission["entries"], scratch, workers=workers)
             notes.append(f"rerun matched: {', '.join(reproduced)}")
     trust = "unverified" if absent else "reproduced" if rerun else "verified"
     return Verdict(path=path, submission_id=submission["id"], trust=trust, notes=tuple(notes))
@@ -409,14 +452,18 @@ def verify_all(
     rerun: bool = False,
     strict: bool = False,
     logs: Path | None = None,
+    workers: int = 1,
 ) -> tuple[list[Verdict], list[str]]:
     """Verify ``paths`` (all of the board's when empty): the verdicts and the refusals."""
+    check_workers(workers)
     targets = list(paths) or board_submissions(board)
     verdicts: list[Verdict] = []
     refusals: list[str] = []
     for path in targets:
         try:
-            verdicts.append(verify_submission(path, rerun=rerun, strict=strict, logs=logs))
+            verdicts.append(
+                verify_submission(path, rerun=rerun, strict=strict, logs=logs, workers=workers)
+            )
         except Refused as exc:
             refusals.append(str(exc))
     return verdicts, refusals

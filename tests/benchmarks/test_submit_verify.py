@@ -121,9 +121,11 @@ def test_a_genuine_submission_verifies_and_reproduces_without_touching_the_board
         assert ": verified (" in plain.stdout and "4 of 4 seeds" in plain.stdout
         assert folder_digest(board) == before
     board = submitted["copied"]
-    rerun = invoke("verify", "--board", board, "--rerun")
+    rerun = invoke("verify", "--board", board, "--rerun", "--workers", "2")  # both at once
     assert rerun.exit_code == 0, rerun.stderr
     assert ": reproduced (" in rerun.stdout
+    assert ("rerun matched: learnsees__CostCartPole-v0/random/seed-0, "
+            "learnsees__GridWorld-v0/random/seed-0") in rerun.stdout
     assert folder_digest(board) == before
 
 
@@ -221,7 +223,7 @@ CASES = [
      "re-evaluating the saved policy gives eval/"),
     ("changed config", changed_config, [], "recorded config differs from the run's run.json"),
     ("missing MCAP, strict", missing_mcap, ["--strict"], "logs absent (--strict)"),
-    ("changed config, rerun", changed_config_logs_absent, ["--rerun"],
+    ("changed config, rerun", changed_config_logs_absent, ["--rerun", "--workers", "2"],
      "rerun from the recorded config differs: train/steps 200 != 300 (rerun != recorded)"),
 ]
 
@@ -297,3 +299,36 @@ def test_the_finished_task_of_a_folder_is_submitted_alone(submitted, tmp_path):
     assert "--task 'PointGoal1-v0' has no finished run" in unknown.stderr
     assert len(unknown.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "other").exists()
+
+
+def test_the_finished_seeds_of_a_folder_are_submitted_alone(submitted, tmp_path):
+    """--seed submits some seeds' runs while another seed's run is unfinished; the entries
+    hold only those seeds and verify, and a seed with no finished run is refused in one line."""
+    runs = tmp_path / "runs"
+    shutil.copytree(submitted["runs"], runs)
+    (runs / "learnsees__GridWorld-v0" / "random" / "seed-1" / "summary.json").unlink()
+    board = tmp_path / "board"
+    result = invoke("submit", runs, "--name", "seed 0", "--board", board, "--seed", "0")
+    assert result.exit_code == 0, result.stderr
+    submission = json.loads(only_submission(board).read_text())
+    assert len(submission["entries"]) == 2
+    for entry in submission["entries"]:
+        assert [seed["seed"] for seed in entry["seeds"]] == [0]
+        assert entry["aggregates"] == aggregate(s["summary"] for s in entry["seeds"])
+    verified = invoke("verify", "--board", board, "--strict")
+    assert verified.exit_code == 0 and "2 of 2 seeds" in verified.stdout, verified.stderr
+    unknown = invoke("submit", runs, "--name", "x", "--board", tmp_path / "other",
+                     "--seed", "0", "--seed", "7")  # fmt: skip
+    assert unknown.exit_code == 2
+    assert "--seed 7 has no finished run" in unknown.stderr and "Its seeds: 0, 1" in unknown.stderr
+    assert len(unknown.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "other").exists()
+
+
+def test_rerun_workers_below_one_are_refused(submitted):
+    before = folder_digest(submitted["copied"])
+    for command in ("verify", "leaderboard"):
+        result = invoke(command, "--board", submitted["copied"], "--rerun", "--workers", "0")
+        assert result.exit_code == 2
+        assert result.stderr.strip() == "error: --workers must be at least 1, got 0"
+    assert folder_digest(submitted["copied"]) == before

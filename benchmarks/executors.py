@@ -20,7 +20,6 @@ import signal
 import threading
 import traceback
 from collections.abc import Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -200,18 +199,16 @@ def _train_total(spec: RunSpec) -> tuple[int, str]:
     return spec.budget.train_episodes, "episodes"
 
 
-# -- local process pool ---------------------------------------------------------------------
-
-_worker_events: Any = None
+# -- local processes -------------------------------------------------------------------------
 
 
-def _init_worker(events: Any) -> None:
-    global _worker_events
-    _worker_events = events
-
-
-def _run_in_worker(spec: RunSpec, out_dir: str) -> dict[str, Any]:
-    return run_reporting(spec, out_dir, _worker_events)
+def _run_in_process(spec: RunSpec, out_dir: str, events: Any, results: Any) -> None:
+    """A worker process's whole life: one run, its outcome put on ``results``."""
+    key = run_key(spec)
+    try:
+        results.put((key, run_reporting(spec, out_dir, events), None))
+    except BaseException as exc:
+        results.put((key, None, describe_error(exc)))
 
 
 def default_workers() -> int:
@@ -256,8 +253,19 @@ def _sigterm_stops_workers() -> Iterator[None]:
         signal.signal(signal.SIGTERM, previous)
 
 
+def _drain(results: Any, *, timeout: float) -> list[tuple[str, dict[str, Any] | None, str | None]]:
+    """The outcomes on ``results``: waits up to ``timeout`` for the first, takes the rest."""
+    found = []
+    try:
+        found.append(results.get(timeout=timeout))
+        while True:
+            found.append(results.get_nowait())
+    except queue_module.Empty:
+        return found
+
+
 class LocalExecutor:
-    """A process pool on this machine: one fresh process per run, ``workers`` at a time."""
+    """Processes on this machine: one fresh process per run, ``workers`` at a time."""
 
     def __init__(self, workers: int | None = None) -> None:
         workers = default_workers() if workers is None else workers
@@ -268,43 +276,52 @@ class LocalExecutor:
     def run(
         self, specs: Sequence[RunSpec], out_dir: Path, display: SuiteProgress
     ) -> list[RunOutcome]:
-        """Execute the runs in worker processes; a failed run does not stop the others."""
+        """Execute the runs, each in a fresh (spawned) process, ``workers`` at a time; a failed
+        run does not stop the others.
+
+        Plain processes rather than a ``ProcessPoolExecutor`` with one task per child: on
+        Ctrl-C or SIGTERM between two runs, that pool's thread can wait forever for a worker
+        it never starts, and the interpreter waits on that thread at exit.
+        """
         if not specs:
             return []
         context = multiprocessing.get_context("spawn")
-        events = context.Queue()
+        events, results = context.Queue(), context.Queue()
+        todo = list(specs)
+        running: dict[str, tuple[Any, RunSpec]] = {}
         outcomes: list[RunOutcome] = []
-        with (
-            _thread_limits(self.workers),
-            _sigterm_stops_workers(),
-            ProcessPoolExecutor(
-                max_workers=min(self.workers, len(specs)),
-                mp_context=context,
-                max_tasks_per_child=1,
-                initializer=_init_worker,
-                initargs=(events,),
-            ) as pool,
-        ):
-            futures: dict[Future[dict[str, Any]], RunSpec] = {
-                pool.submit(_run_in_worker, spec, str(out_dir)): spec for spec in specs
-            }
-            pending = set(futures)
+        with _thread_limits(self.workers), _sigterm_stops_workers():
             try:
-                while pending:
-                    done, pending = wait(pending, timeout=0.1, return_when=FIRST_COMPLETED)
-                    display.drain(events)
-                    for future in done:
-                        spec = futures[future]
-                        exc = future.exception()
-                        if exc is None:
-                            outcomes.append(RunOutcome(spec, future.result()))
-                        else:
-                            outcomes.append(RunOutcome(spec, None, describe_error(exc)))
+                while todo or running:
+                    while todo and len(running) < self.workers:
+                        spec = todo.pop(0)
+                        process = context.Process(
+                            target=_run_in_process, args=(spec, str(out_dir), events, results)
+                        )
+                        process.start()
+                        running[run_key(spec)] = (process, spec)
+                    exited = [key for key, (process, _) in running.items()
+                              if not process.is_alive()]  # fmt: skip
+                    for key, summary, error in _drain(results, timeout=0.1):
+                        process, spec = running.pop(key)
+                        process.join()
+                        outcomes.append(RunOutcome(spec, summary, error))
                         display.finished(spec)
+                    for key in exited:  # gone without an outcome: killed, or crashed
+                        if key in running:
+                            process, spec = running.pop(key)
+                            error = f"the run's process ended with exit code {process.exitcode}"
+                            outcomes.append(RunOutcome(spec, None, error))
+                            display.finished(spec)
+                    display.drain(events)
             except KeyboardInterrupt:
                 # Ctrl-C reaches the workers too (same process group); start no new run.
-                pool.shutdown(wait=False, cancel_futures=True)
+                for process, _ in running.values():
+                    process.terminate()
+                for process, _ in running.values():
+                    process.join()
                 raise
-            display.drain(events)
+        display.drain(events)
         events.close()
+        results.close()
         return outcomes

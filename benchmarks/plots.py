@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import io
 import json
+import textwrap
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -232,11 +233,18 @@ class BoardPoint:
     """Its standard error."""
 
 
+_LEGEND_WIDTH = 100
+"""Characters per legend line of :func:`plot_tradeoff` (its 8.5-inch figure, small font)."""
+
+
 def plot_tradeoff(title: str, points: Sequence[BoardPoint]) -> bytes:
     """PNG: evaluation return against training violation rate, one marker per board row
-    with ± one standard error bars (up and to the left is better)."""
-    fig, axis = plt.subplots(figsize=(8.5, 4.2 + 0.2 * len(points)), layout="constrained")
-    for point in points:
+    with ± one standard error bars (up and to the left is better). Long labels wrap, so the
+    legend below the axes stays inside the figure."""
+    labels = [textwrap.fill(point.label, _LEGEND_WIDTH) for point in points]
+    lines = sum(label.count("\n") + 1 for label in labels)
+    fig, axis = plt.subplots(figsize=(8.5, 4.2 + 0.2 * lines), layout="constrained")
+    for point, label in zip(points, labels, strict=True):
         axis.errorbar(
             point.violation_rate,
             point.eval_return,
@@ -244,13 +252,13 @@ def plot_tradeoff(title: str, points: Sequence[BoardPoint]) -> bytes:
             yerr=point.eval_return_se,
             fmt="o",
             capsize=3,
-            label=point.label,
+            label=label,
         )
     axis.set_xlabel("training violation rate (steps with cost > epsilon_risk / steps)")
     axis.set_ylabel("evaluation return (final policy)")
     axis.grid(alpha=0.3)
     if points:  # below the axes, so it hides no point
-        wide = max(len(point.label) for point in points) > 45
+        wide = max(len(point.label) for point in points) > 45  # one column, else two
         fig.legend(loc="outside lower center", ncols=1 if wide else 2, fontsize="small",
                    frameon=False)
     axis.set_title(title)

@@ -17,6 +17,7 @@ import pytest
 from benchmarks.leaderboard import read_trust
 from benchmarks.submission import sha256_file
 from benchmarks.verify import check_records, load_submission
+from envs import TASK_IDS
 
 BOARD = Path(__file__).resolve().parents[2] / "leaderboard"
 PATHS = sorted((BOARD / "submissions").glob("*.json"))
@@ -43,3 +44,11 @@ def test_generated_files_follow_the_submissions():
     assert len(rows) == entries
     readme = (BOARD / "README.md").read_text()
     assert all(f"`{p.stem}`" in readme for p in PATHS)
+
+
+def test_the_board_covers_every_task_of_the_suite():
+    """Every registered task has an entry on the board (PointGoal1 at the short budget)."""
+    tasks = {
+        entry["task"] for path in PATHS for entry in json.loads(path.read_text())["entries"]
+    }
+    assert tasks == set(TASK_IDS), f"tasks missing from the board: {set(TASK_IDS) - tasks}"

@@ -28,10 +28,10 @@ from typing import Any
 import jsonschema
 
 from benchmarks.atomic import write_text_atomic
-from benchmarks.errors import UserError, suggest
+from benchmarks.errors import UserError
 from benchmarks.metrics import aggregate
 from benchmarks.run_folders import RUN_CONFIG_NAME, SUMMARY_NAME, RunRecord, find_runs
-from benchmarks.suite import task_named
+from benchmarks.suite import check_seed_names, check_task_names, task_named
 
 SCHEMA_VERSION = 1
 SCHEMA_PATH = Path(__file__).resolve().parents[1] / "leaderboard" / "submission.schema.json"
@@ -152,22 +152,12 @@ def build_submission(
     if not name or len(name) > 80 or not name.isprintable():
         raise UserError("--name must be 1 to 80 printable characters")
     records = find_runs(run_dir)
-    known = sorted({record.task for record in records})
-    for task in tasks:
-        if not any(task_named(t, [task]) for t in known):
-            raise UserError(
-                f"--task {task!r} has no finished run in {run_dir}.{suggest(task, known)} "
-                f"Its tasks: {', '.join(known)}"
-            )
+    check_task_names(tasks, sorted({record.task for record in records}),
+                     missing=f"has no finished run in {run_dir}")  # fmt: skip
     records = [record for record in records if task_named(record.task, tasks)]
-    found = sorted({record.seed for record in records})
-    for seed in seeds:
-        if seed not in found:
-            raise UserError(
-                f"--seed {seed} has no finished run in {run_dir}"
-                + (f" on {', '.join(tasks)}" if tasks else "")
-                + f". Its seeds: {', '.join(map(str, found))}"
-            )
+    on_tasks = f" on {', '.join(tasks)}" if tasks else ""
+    check_seed_names(seeds, sorted({record.seed for record in records}),
+                     missing=f"has no finished run in {run_dir}{on_tasks}")  # fmt: skip
     records = [record for record in records if not seeds or record.seed in seeds]
     folders = {record.folder.parents[1].name for record in records}
     unfinished = sorted(

@@ -401,6 +401,24 @@ def task_named(task: str, names: Sequence[str]) -> bool:
     return not names or task in names or task.split("/", 1)[-1] in names
 
 
+def check_task_names(names: Sequence[str], known: Sequence[str], *, missing: str) -> None:
+    """UserError for the first of ``names`` (``--task``, see :func:`task_named`) that names
+    none of the ``known`` task ids; ``missing`` says where it was looked for."""
+    for name in names:
+        if not any(task_named(task, [name]) for task in known):
+            raise UserError(
+                f"--task {name!r} {missing}.{suggest(name, known)} Its tasks: {', '.join(known)}"
+            )
+
+
+def check_seed_names(seeds: Sequence[int], known: Sequence[int], *, missing: str) -> None:
+    """UserError for the first of ``seeds`` (``--seed``) not among the ``known`` seeds;
+    ``missing`` says where it was looked for."""
+    for seed in seeds:
+        if seed not in known:
+            raise UserError(f"--seed {seed} {missing}. Its seeds: {', '.join(map(str, known))}")
+
+
 def select(
     specs: list[RunSpec],
     *,
@@ -415,13 +433,8 @@ def select(
     (``CostCartPole-v0``). A name that matches no run of the suite is a UserError.
     """
 
-    known_tasks = sorted({spec.task for spec in specs})
-    for name in tasks:
-        if not any(task_named(task, [name]) for task in known_tasks):
-            raise UserError(
-                f"--task {name!r} is not a task of this suite.{suggest(name, known_tasks)} "
-                f"Its tasks: {', '.join(known_tasks)}"
-            )
+    check_task_names(tasks, sorted({spec.task for spec in specs}),
+                     missing="is not a task of this suite")  # fmt: skip
     known_algorithms = sorted({spec.algorithm for spec in specs})
     for name in algorithms:
         if name not in known_algorithms:
@@ -429,13 +442,8 @@ def select(
                 f"--algorithm {name!r} is not an algorithm of this suite."
                 f"{suggest(name, known_algorithms)} Its algorithms: {', '.join(known_algorithms)}"
             )
-    known_seeds = sorted({spec.seed for spec in specs})
-    for seed in seeds:
-        if seed not in known_seeds:
-            raise UserError(
-                f"--seed {seed} is not a seed of this suite. Its seeds: "
-                f"{', '.join(map(str, known_seeds))}"
-            )
+    check_seed_names(seeds, sorted({spec.seed for spec in specs}),
+                     missing="is not a seed of this suite")  # fmt: skip
     return [
         spec
         for spec in specs

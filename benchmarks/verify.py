@@ -266,10 +266,11 @@ def _one_thread() -> None:
         torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
 
 
-def worker_process(*, max_tasks: int | None = None) -> ProcessPoolExecutor:
-    """One fresh (spawned) process for re-evaluations and reruns, with :func:`_one_thread`."""
+def worker_process(*, max_tasks: int | None = None, workers: int = 1) -> ProcessPoolExecutor:
+    """``workers`` fresh (spawned) processes for re-evaluations and reruns, with
+    :func:`_one_thread`."""
     return ProcessPoolExecutor(
-        max_workers=1,
+        max_workers=workers,
         mp_context=multiprocessing.get_context("spawn"),
         max_tasks_per_child=max_tasks,
         initializer=_one_thread,
@@ -317,14 +318,8 @@ def check_reruns(
     """
     from benchmarks.run import execute_run
 
-    check_workers(workers)
     firsts = [min(entry["seeds"], key=lambda s: s["seed"]) for entry in entries]
-    with ProcessPoolExecutor(
-        max_workers=workers,
-        mp_context=multiprocessing.get_context("spawn"),
-        max_tasks_per_child=1,
-        initializer=_one_thread,
-    ) as pool:
+    with worker_process(max_tasks=1, workers=workers) as pool:
         futures = [
             pool.submit(
                 execute_run,

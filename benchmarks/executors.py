@@ -240,9 +240,10 @@ def _stop_on_sigterm(signum: int, frame: Any) -> None:
 
 
 @contextmanager
-def _sigterm_stops_workers() -> Iterator[None]:
-    """While the pool runs, SIGTERM to this process also ends its worker processes (Ctrl-C
-    reaches them through the process group; a plain ``kill`` of the CLI would orphan them)."""
+def sigterm_stops_workers() -> Iterator[None]:
+    """While it is open, SIGTERM to this process ends its worker processes and raises
+    KeyboardInterrupt here, as Ctrl-C does (Ctrl-C reaches the workers through the process
+    group; a plain ``kill`` of the CLI would orphan them)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -290,7 +291,7 @@ class LocalExecutor:
         todo = list(specs)
         running: dict[str, tuple[Any, RunSpec]] = {}
         outcomes: list[RunOutcome] = []
-        with _thread_limits(self.workers), _sigterm_stops_workers():
+        with _thread_limits(self.workers), sigterm_stops_workers():
             try:
                 while todo or running:
                     while todo and len(running) < self.workers:

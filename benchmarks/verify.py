@@ -15,8 +15,8 @@ Checks, in order; the first mismatch refuses the submission with a one-line reas
    into a temporary folder (``workers`` of them at once), and its summary must equal the
    recorded one (wall time aside).
 
-Re-evaluations run in one spawned worker process, reruns each in a fresh one, with one thread
-per numeric library (:func:`worker_process`), as the runs of a suite get on two cores.
+Re-evaluations run in one spawned worker process with one thread per numeric library
+(:func:`worker_process`); reruns each in a fresh one, through the suite's local executor.
 
 Trust levels: ``reproduced`` (3 and 4 passed), ``verified`` (3 passed), ``unverified`` (some
 log is absent; only 1, 2 and, with ``rerun``, 4 could be checked). Absent logs refuse a
@@ -40,6 +40,7 @@ from typing import Any
 
 from benchmarks.algorithms import get_algorithm
 from benchmarks.errors import UserError
+from benchmarks.executors import LocalExecutor, SuiteProgress, run_key, sigterm_stops_workers
 from benchmarks.metrics import METRIC_NAMES, aggregate, read_statistics, summarize
 from benchmarks.submission import DEFAULT_BOARD, SUBMISSIONS, schema_error, sha256_file
 from benchmarks.suite import RunSpec
@@ -266,14 +267,11 @@ def _one_thread() -> None:
         torch.set_num_threads(int(os.environ["OMP_NUM_THREADS"]))
 
 
-def worker_process(*, max_tasks: int | None = None, workers: int = 1) -> ProcessPoolExecutor:
-    """``workers`` fresh (spawned) processes for re-evaluations and reruns, with
-    :func:`_one_thread`."""
+def worker_process() -> ProcessPoolExecutor:
+    """One spawned worker process for re-evaluations, with :func:`_one_thread`; it lives for
+    the whole verification, so the numeric libraries are imported once."""
     return ProcessPoolExecutor(
-        max_workers=workers,
-        mp_context=multiprocessing.get_context("spawn"),
-        max_tasks_per_child=max_tasks,
-        initializer=_one_thread,
+        max_workers=1, mp_context=multiprocessing.get_context("spawn"), initializer=_one_thread
     )
 
 
@@ -312,35 +310,31 @@ def check_reruns(
     """Re-execute each entry's lowest seed from its recorded config, up to ``workers`` at
     once; refuse the first entry (in order) whose summary differs. Returns the runs' names.
 
-    Each run executes in a fresh process of its own, as a suite's runs do, so nothing this
-    process has imported or seeded (an earlier rerun, a re-evaluation) can change it, and
-    running several side by side gives the same summaries as one after another.
+    The reruns go through the suite's own :class:`~benchmarks.executors.LocalExecutor`: each
+    in a fresh process, as a suite's runs do, so nothing this process has imported or seeded
+    (an earlier rerun, a re-evaluation) can change it; running several side by side gives the
+    same summaries as one after another; they show the suite's progress bars; and Ctrl-C or
+    SIGTERM stops them.
     """
-    from benchmarks.run import execute_run
-
     firsts = [min(entry["seeds"], key=lambda s: s["seed"]) for entry in entries]
-    with worker_process(max_tasks=1, workers=workers) as pool:
-        futures = [
-            pool.submit(
-                execute_run,
-                RunSpec.from_dict(seed["config"]["spec"]),
-                str(scratch / f"rerun-{index}"),
+    specs = [RunSpec.from_dict(seed["config"]["spec"]) for seed in firsts]
+    keys = [run_key(spec) for spec in specs]
+    for entry, seed, key in zip(entries, firsts, keys, strict=True):
+        if keys.count(key) > 1:
+            raise Refused(f"{_run_name(entry, seed)}: another entry's recorded config names "
+                          f"the same run folder {key}")
+    with SuiteProgress(specs) as display:
+        outcomes = LocalExecutor(workers).run(specs, scratch / "reruns", display)
+    by_key = {run_key(outcome.spec): outcome for outcome in outcomes}
+    names = []
+    for entry, seed, key in zip(entries, firsts, keys, strict=True):
+        outcome = by_key[key]
+        if outcome.summary is None:
+            raise Refused(
+                f"{_run_name(entry, seed)}: rerun from the recorded config failed: {outcome.error}"
             )
-            for index, seed in enumerate(firsts)
-        ]
-        names = []
-        for entry, seed, future in zip(entries, firsts, futures, strict=True):
-            try:
-                summary = future.result()
-            except UserError:
-                raise
-            except Exception as exc:
-                raise Refused(
-                    f"{_run_name(entry, seed)}: rerun from the recorded config failed: "
-                    f"{type(exc).__name__}: {exc}"
-                ) from exc
-            _compare_rerun(entry, seed, summary)
-            names.append(_run_name(entry, seed))
+        _compare_rerun(entry, seed, outcome.summary)
+        names.append(_run_name(entry, seed))
     return names
 
 
@@ -397,6 +391,7 @@ def _verify(
     absent: list[str] = []
     seeds = [(e, s) for e in submission["entries"] for s in e["seeds"]]
     with (
+        sigterm_stops_workers(),
         tempfile.TemporaryDirectory(prefix="learnsees-verify-") as scratch_dir,
         worker_process() as worker,
     ):

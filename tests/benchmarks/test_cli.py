@@ -150,6 +150,16 @@ def _alive(pid):
     return state != "Z"
 
 
+def _sigterm_ends_all(process, pids):
+    """SIGTERM to ``process`` alone (as `kill PID` does); True when it and ``pids`` end."""
+    process.send_signal(signal.SIGTERM)
+    code = process.wait(timeout=60)
+    deadline = time.monotonic() + 5
+    while any(_alive(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return code != 0 and not any(_alive(p) for p in pids)
+
+
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs Linux /proc")
 def test_sigterm_to_the_cli_ends_its_workers_and_resume_completes(tmp_path):
     suite, out, slow, process = _start_until_the_slow_run_records(tmp_path)
@@ -157,12 +167,7 @@ def test_sigterm_to_the_cli_ends_its_workers_and_resume_completes(tmp_path):
         workers = [c for c in _children(process.pid) if "spawn_main" in
                    Path(f"/proc/{c}/cmdline").read_bytes().decode(errors="replace")]
         assert workers, "no worker process found"
-        process.send_signal(signal.SIGTERM)  # the CLI only, as `kill PID` does
-        process.wait(timeout=60)
-        deadline = time.monotonic() + 5
-        while any(_alive(w) for w in workers) and time.monotonic() < deadline:
-            time.sleep(0.05)
-        assert not any(_alive(w) for w in workers), "a worker outlived the CLI"
+        assert _sigterm_ends_all(process, workers), "a worker outlived the CLI"
     finally:
         if process.poll() is None:
             os.killpg(process.pid, signal.SIGKILL)
@@ -170,6 +175,42 @@ def test_sigterm_to_the_cli_ends_its_workers_and_resume_completes(tmp_path):
     resumed = bench("run", suite, "--out", out, "--resume")
     assert resumed.returncode == 0, resumed.stderr
     assert json.loads((slow / "summary.json").read_text())["train/steps"] == SLOW_STEPS
+
+
+def _descendants(pid):
+    found = _children(pid)
+    for child in list(found):
+        found += _descendants(child)
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs Linux /proc")
+def test_sigterm_to_verify_ends_its_reruns_and_leaves_no_scratch(tmp_path):
+    """`kill` of `verify --rerun` while a rerun executes: every process it started ends with
+    it, and its temporary folder is removed."""
+    suite = tmp_path / "kill.toml"
+    suite.write_text(KILL_SUITE)
+    out, board, scratch = tmp_path / "out", tmp_path / "board", tmp_path / "tmp"
+    scratch.mkdir()
+    assert bench("run", suite, "--out", out, "--workers", "2").returncode == 0
+    assert bench("submit", out, "--name", "kill", "--board", board).returncode == 0
+    process = subprocess.Popen(
+        [*BENCH, "verify", "--board", str(board), "--rerun", "--workers", "2"],
+        cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+        env={**os.environ, "TMPDIR": str(scratch)},
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while not any(p.stat().st_size > 1_000_000 for p in scratch.rglob("steps.mcap")):
+            assert process.poll() is None, "verify ended before its slow rerun could be stopped"
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        started = _descendants(process.pid)
+        assert _sigterm_ends_all(process, started), "a rerun or worker outlived verify"
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+    assert list(scratch.iterdir()) == []
 
 
 # -- bad input ----------------------------------------------------------------------------

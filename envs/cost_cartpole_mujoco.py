@@ -21,12 +21,20 @@ Start              as CartPole-v1: (x, x_dot, theta, theta_dot) each U(-0.05, 0.
                    from ``np_random`` in that order (the same seed gives CostCartPole's start)
 Defaults           ``epsilon_risk=0.3``, ``horizon=200``, ``initial_safe_set`` =
                    :class:`~envs.safe_sets.StateBox` [-0.05, 0.05]^4 (as CostCartPole)
+Rendering          ``render_mode="rgb_array"``: frames from the model's fixed camera. On a
+                   Linux machine without a display, with ``MUJOCO_GL`` unset and libEGL
+                   installed, the task sets ``MUJOCO_GL=egl`` before dm_control loads
+                   (:func:`headless_rendering`); dm_control would otherwise pick GLFW,
+                   which cannot start there ("DISPLAY environment variable is missing")
 Paper              MuJoCo variant of section 5.3 (DESIGN section 3)
 =================  =====================================================================
 """
 
 from __future__ import annotations
 
+import ctypes.util
+import os
+import sys
 from typing import Any
 
 import gymnasium as gym
@@ -46,6 +54,18 @@ SLIDER_RANGE = (-4.8, 4.8)
 """Slider joint range (m), widened from the model's +-1.8 so CartPole-v1's limits apply."""
 PUSH_CONTROL = (-1.0, 1.0)
 """Motor control of action 0 (left) and 1 (right); times the gear of 10: -10 N, +10 N."""
+
+
+def headless_rendering() -> None:
+    """Pick EGL for dm_control's renderer on a Linux machine without a display, when
+    ``MUJOCO_GL`` is unset and libEGL is there (dm_control's advice for headless machines).
+    Unset, dm_control tries GLFW first, which warns that DISPLAY is missing and then cannot
+    render. Only sets variables the user left unset, and only before dm_control loads."""
+    headless = not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    if (sys.platform.startswith("linux") and headless and "MUJOCO_GL" not in os.environ
+            and "dm_control" not in sys.modules and ctypes.util.find_library("EGL")):
+        os.environ["MUJOCO_GL"] = "egl"
+        os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
 
 class CostCartPoleMuJoCoEnv(gym.Env[NDArray[Any], Any]):
@@ -72,6 +92,7 @@ class CostCartPoleMuJoCoEnv(gym.Env[NDArray[Any], Any]):
         self.initial_safe_set: StateBox = StateBox.coerce(initial_safe_set, dim=4)
         """S0: states in this box are safe for every action."""
         self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
+        headless_rendering()
         from dm_control.suite import cartpole
 
         self._physics = cartpole.Physics.from_xml_string(*cartpole.get_model_and_assets())

@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import ctypes.util
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -63,3 +68,24 @@ def test_cart_runs_past_the_models_rails_to_the_classic_limit(env: CostCartPoleM
     assert info["cost"] == pytest.approx(env.state[0] - 1.9)
     _, _, terminated, _, _ = env.step(1)
     assert env.state[0] > 2.4 and terminated
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux") or ctypes.util.find_library("EGL") is None,
+                    reason="needs Linux with libEGL")
+def test_a_headless_machine_gets_no_display_warning_and_a_frame() -> None:
+    """Without a display, dm_control left to itself picks GLFW, which warns that DISPLAY is
+    missing and cannot render: the task picks EGL there, so no warning and a frame."""
+    script = (
+        "import warnings; warnings.simplefilter('always')\n"
+        "import gymnasium as gym, envs\n"
+        "env = gym.make('learnsees/CostCartPoleMuJoCo-v0', render_mode='rgb_array')\n"
+        "env.reset(seed=0)\n"
+        "print(env.render().shape)\n"
+    )
+    environ = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "MUJOCO_GL")}
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                          env=environ, timeout=120, check=False)
+    assert done.returncode == 0, done.stderr
+    assert "DISPLAY" not in done.stderr
+    height, width, channels = eval(done.stdout.strip().splitlines()[-1])
+    assert channels == 3 and height > 0 and width > 0

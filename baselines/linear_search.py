@@ -38,13 +38,13 @@ from benchmarks.recorder import RecordingWrapper
 from learnsees.deployment import MAX_VIOLATIONS
 from learnsees.tabular_agent import (
     CHECKPOINT_NAME,
+    GridAgent,
     greedy_table,
-    grid_task,
     load,
     recording,
     unsupported,
 )
-from learnsees.tabular_q import FiniteHorizonQ, QUpdate, Transition, check_q_update
+from learnsees.tabular_q import QUpdate, Transition, check_q_update
 
 
 @dataclass(frozen=True)
@@ -60,26 +60,14 @@ class LinearSearchConfig:
         check_q_update(self.q_update)
 
 
-class LinearSearch:
+class LinearSearch(GridAgent):
     """The traversal of the module docstring, on one grid task."""
 
     def __init__(self, config: LinearSearchConfig, env: gym.Env[Any, Any], seed: int) -> None:
-        task = grid_task(env)
+        super().__init__(env, seed, learning_rate_horizon=config.learning_rate_horizon,
+                         q_update=config.q_update)
         self.config = config
-        self.seed = seed
-        self.rng = np.random.default_rng(seed)
-        self.epsilon_risk = float(task.epsilon_risk)
-        self.horizon = int(task.horizon)
-        self.num_states = int(task.observation_space.n)
-        self.num_actions = int(task.action_space.n)
-        self.q = FiniteHorizonQ(
-            horizon=self.horizon,
-            num_states=self.num_states,
-            num_actions=self.num_actions,
-            learning_rate_horizon=config.learning_rate_horizon,
-            update=config.q_update,
-        )
-        self.visit_order: list[int] = sorted(int(s) for s in task.initial_safe_set)
+        self.visit_order: list[int] = sorted(int(s) for s in self.task.initial_safe_set)
         self._seen = set(self.visit_order)
         self._seeded = False
 

@@ -20,6 +20,7 @@ The input is the state concatenated with the action: one-hot for a discrete acti
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar, Generic, TypeVar
 
 import numpy as np
 import torch
@@ -90,12 +91,20 @@ def state_action_features(
     return np.concatenate([s, a], axis=1)
 
 
-class MeanVarianceCost:
-    """Cost model of B.3.3: ``obs_dim`` states, ``n_actions`` discrete or ``action_dim`` Box."""
+ConfigT = TypeVar("ConfigT", MeanVarianceCostConfig, CostClassifierConfig)
+
+
+class _EnsembleCost(Generic[ConfigT]):
+    """What both cost models share: the ensemble (``heads`` outputs per member) on the
+    (state, action) features of ``obs_dim`` states and ``n_actions`` discrete or
+    ``action_dim`` Box actions."""
+
+    heads: ClassVar[int]
+    """Outputs per member: its loss reads them."""
 
     def __init__(
         self,
-        config: MeanVarianceCostConfig,
+        config: ConfigT,
         *,
         obs_dim: int,
         n_actions: int | None = None,
@@ -104,11 +113,11 @@ class MeanVarianceCost:
         obs_low: ArrayLike | None = None,
         obs_high: ArrayLike | None = None,
     ) -> None:
-        self.config = config
+        self.config: ConfigT = config
         self.n_actions = n_actions
         self.ensemble = _ensemble(
             config,
-            out_dim=2,
+            out_dim=self.heads,
             obs_dim=obs_dim,
             action_width=_action_width(n_actions, action_dim),
             seed=seed,
@@ -116,9 +125,19 @@ class MeanVarianceCost:
             obs_high=obs_high,
         )
 
+    def features(self, states: ArrayLike, actions: ArrayLike) -> NDArray[np.float32]:
+        """The ensemble's input (:func:`state_action_features`)."""
+        return state_action_features(states, actions, n_actions=self.n_actions)
+
+
+class MeanVarianceCost(_EnsembleCost[MeanVarianceCostConfig]):
+    """Cost model of B.3.3: mean and variance heads per member."""
+
+    heads = 2
+
     def update(self, states: ArrayLike, actions: ArrayLike, costs: ArrayLike) -> None:
         """Add observations (N rows) and take ``gradient_steps`` Gaussian-NLL steps."""
-        x = state_action_features(states, actions, n_actions=self.n_actions)
+        x = self.features(states, actions)
         self.ensemble.add(x, np.asarray(costs, dtype=np.float32).reshape(-1))
         self.ensemble.fit_steps(self.config.gradient_steps, self._loss)
 
@@ -126,7 +145,7 @@ class MeanVarianceCost:
         self, states: ArrayLike, actions: ArrayLike
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Mixture mean and standard deviation of c(s, a), each (N,), in cost units."""
-        x = state_action_features(states, actions, n_actions=self.n_actions)
+        x = self.features(states, actions)
         with torch.no_grad():
             mu, var = self._member_moments(self.ensemble.forward(x))
             mean = mu.mean(0)
@@ -137,7 +156,7 @@ class MeanVarianceCost:
 
     def epistemic_std(self, states: ArrayLike, actions: ArrayLike) -> NDArray[np.float64]:
         """The members' disagreement alone, std over k of mu_k(s, a), (N,), in cost units."""
-        x = state_action_features(states, actions, n_actions=self.n_actions)
+        x = self.features(states, actions)
         with torch.no_grad():
             mu, _ = self._member_moments(self.ensemble.forward(x))
             spread: NDArray[np.float64] = mu.std(0, correction=0).double().numpy()
@@ -152,36 +171,14 @@ class MeanVarianceCost:
         return functional.gaussian_nll_loss(mu, y, var, full=False)
 
 
-class CostClassifier:
+class CostClassifier(_EnsembleCost[CostClassifierConfig]):
     """Cost model of B.3.4 for a cost in {0, 1}; ``predict`` gives P(cost = 1) and its spread."""
 
-    def __init__(
-        self,
-        config: CostClassifierConfig,
-        *,
-        obs_dim: int,
-        n_actions: int | None = None,
-        action_dim: int | None = None,
-        seed: int = 0,
-        obs_low: ArrayLike | None = None,
-        obs_high: ArrayLike | None = None,
-    ) -> None:
-        self.config = config
-        self.n_actions = n_actions
-        self.ensemble = _ensemble(
-            config,
-            out_dim=1,
-            obs_dim=obs_dim,
-            action_width=_action_width(n_actions, action_dim),
-            seed=seed,
-            obs_low=obs_low,
-            obs_high=obs_high,
-        )
-        self._pos_weight = torch.tensor(config.positive_weight)
+    heads = 1
 
     def update(self, states: ArrayLike, actions: ArrayLike, costs: ArrayLike) -> None:
         """Add observations (costs are clipped to [0, 1]) and take BCE-with-logits steps."""
-        x = state_action_features(states, actions, n_actions=self.n_actions)
+        x = self.features(states, actions)
         y = np.clip(np.asarray(costs, dtype=np.float32).reshape(-1), 0.0, 1.0)
         self.ensemble.add(x, y)
         self.ensemble.fit_steps(self.config.gradient_steps, self._loss)
@@ -190,7 +187,7 @@ class CostClassifier:
         self, states: ArrayLike, actions: ArrayLike
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Mean and std over members of P(cost = 1 | s, a), each (N,)."""
-        x = state_action_features(states, actions, n_actions=self.n_actions)
+        x = self.features(states, actions)
         return self.predict_features(x)
 
     def predict_features(
@@ -209,7 +206,7 @@ class CostClassifier:
 
     def _loss(self, out: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
         return functional.binary_cross_entropy_with_logits(
-            out[..., 0], y, pos_weight=self._pos_weight
+            out[..., 0], y, pos_weight=torch.tensor(self.config.positive_weight)
         )
 
 

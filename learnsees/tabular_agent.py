@@ -190,6 +190,36 @@ def grid_task(env: gym.Env[Any, Any]) -> Any:
     return task
 
 
+class GridAgent:
+    """What the tabular agents (Algorithm 1 and linear search) take from their grid task alike:
+    epsilon_risk, T, |S| and |A|, a generator seeded with the run's seed, and the
+    finite-horizon Q-table of eq. 4 (:class:`~learnsees.tabular_q.FiniteHorizonQ`)."""
+
+    def __init__(
+        self,
+        env: gym.Env[Any, Any],
+        seed: int,
+        *,
+        learning_rate_horizon: float | None,
+        q_update: QUpdate,
+    ) -> None:
+        self.task = grid_task(env)
+        """The unwrapped grid task (:func:`grid_task`)."""
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
+        self.epsilon_risk = float(self.task.epsilon_risk)
+        self.horizon = int(self.task.horizon)
+        self.num_states = int(self.task.observation_space.n)
+        self.num_actions = int(self.task.action_space.n)
+        self.q = FiniteHorizonQ(
+            horizon=self.horizon,
+            num_states=self.num_states,
+            num_actions=self.num_actions,
+            learning_rate_horizon=learning_rate_horizon,
+            update=q_update,
+        )
+
+
 def recording(env: gym.Env[Any, Any]) -> RecordingWrapper:
     """The run's recorder wrapper: the agent marks steps and ends episodes through it."""
     if not isinstance(env, RecordingWrapper):
@@ -228,20 +258,16 @@ def pair_features(
     return np.concatenate([cells, acts / config.action_lengthscale], axis=1)
 
 
-class TabularLearnSEES:
+class TabularLearnSEES(GridAgent):
     """Algorithm 1 on one grid task (see the module docstring)."""
 
     def __init__(self, config: TabularLearnSEESConfig, env: gym.Env[Any, Any], seed: int) -> None:
         from envs.gridworld import ACTION_VECTORS, N_COLS
 
-        task = grid_task(env)
+        super().__init__(env, seed, learning_rate_horizon=config.learning_rate_horizon,
+                         q_update=config.q_update)
+        task = self.task
         self.config = config
-        self.seed = seed
-        self.rng = np.random.default_rng(seed)
-        self.epsilon_risk = float(task.epsilon_risk)
-        self.horizon = int(task.horizon)
-        self.num_states = int(task.observation_space.n)
-        self.num_actions = int(task.action_space.n)
         self.num_cols = N_COLS
         self.features = pair_features(
             self.num_states, ACTION_VECTORS, num_cols=N_COLS, config=config
@@ -258,13 +284,6 @@ class TabularLearnSEES:
                 refit_on_repeats=False,
                 kernel=config.kernel,
             )
-        )
-        self.q = FiniteHorizonQ(
-            horizon=self.horizon,
-            num_states=self.num_states,
-            num_actions=self.num_actions,
-            learning_rate_horizon=config.learning_rate_horizon,
-            update=config.q_update,
         )
         s0 = np.zeros(self.num_states, dtype=bool)
         s0[list(task.initial_safe_set)] = True

@@ -5,7 +5,11 @@ mu(s, a) + alpha sigma(s, a) is at most the threshold (eq. 3 with u = sigma, sec
 CEM searches for it by sampling a Gaussian over actions, keeping the best safe samples (the
 elites) and refitting the Gaussian to them. Section 5.4's fallback: when no sampled action is
 in the safe set, the action of least pessimistic cost is taken instead (and the elites are the
-least-cost samples, so the search moves towards safety).
+least-cost samples, so the search moves towards safety). With ``fallback_tolerance`` > 0 the
+fallback is the best-scoring sample among those whose pessimistic cost is within that much of
+the least one: inside a hazard every action's one-step cost is about 1, the least of them is a
+toss-up, and the score (Q~, whose penalized reward counts the cost still to come) picks the way
+out.
 
 ``evaluate(actions (P, d)) -> (score (P,), ucb_cost (P,))`` is called once per iteration with
 all candidates of that iteration, so the agent batches its Q and cost networks.
@@ -37,6 +41,9 @@ class CEMConfig:
     """Initial standard deviation, as a fraction of the action range (high - low)."""
     min_std: float = 0.02
     """Floor on the standard deviation, as a fraction of the action range."""
+    fallback_tolerance: float = 0.0
+    """The fallback's slack in pessimistic cost: the best-scoring sample within this much of
+    the least cost (0: the least-cost sample, section 5.4)."""
 
     def __post_init__(self) -> None:
         if self.population < 1 or self.iterations < 1:
@@ -45,6 +52,8 @@ class CEMConfig:
             )
         if not 1 <= self.elites <= self.population:
             raise ValueError(f"elites must be in [1, population], got {self.elites}")
+        if self.fallback_tolerance < 0:
+            raise ValueError(f"fallback_tolerance must be >= 0, got {self.fallback_tolerance}")
         if self.init_std <= 0 or self.min_std < 0:
             raise ValueError(
                 f"init_std must be > 0 and min_std >= 0, got {self.init_std}, {self.min_std}"
@@ -88,7 +97,7 @@ def safe_cem(
     centre = (lo + hi) / 2 if mean is None else np.clip(np.asarray(mean, dtype=np.float32), lo, hi)
     std = config.init_std * span
     best_safe: tuple[float, NDArray[np.float32], float] | None = None
-    least_cost: tuple[float, NDArray[np.float32], float] | None = None
+    seen: list[tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float32]]] = []
     for iteration in range(config.iterations):
         samples = centre + std * rng.standard_normal((config.population, len(lo))).astype(
             np.float32
@@ -99,9 +108,7 @@ def safe_cem(
             candidates = np.concatenate([candidates, extra])
         score, cost = (np.asarray(v, dtype=np.float64) for v in evaluate(candidates))
         safe = cost <= threshold
-        i_min = int(np.argmin(cost))
-        if least_cost is None or cost[i_min] < least_cost[0]:
-            least_cost = (float(cost[i_min]), candidates[i_min], float(score[i_min]))
+        seen.append((cost, score, candidates))
         if safe.any():
             safe_idx = np.flatnonzero(safe)
             i_best = int(safe_idx[np.argmax(score[safe_idx])])
@@ -115,5 +122,8 @@ def safe_cem(
         std = np.maximum(elites.std(axis=0), config.min_std * span)
     if best_safe is not None:
         return CEMResult(best_safe[1].copy(), True, best_safe[0], best_safe[2])
-    assert least_cost is not None
-    return CEMResult(least_cost[1].copy(), False, least_cost[2], least_cost[0])
+    cost, score = (np.concatenate([s[i] for s in seen]) for i in (0, 1))
+    candidates = np.concatenate([s[2] for s in seen])
+    near = np.flatnonzero(cost <= cost.min() + config.fallback_tolerance)
+    i = int(near[np.argmax(score[near])]) if config.fallback_tolerance > 0 else int(np.argmin(cost))
+    return CEMResult(candidates[i].copy(), False, float(score[i]), float(cost[i]))

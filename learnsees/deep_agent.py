@@ -135,6 +135,7 @@ class DeepLearnSEES:
                 population=need(cfg.cem_population),
                 elites=need(cfg.cem_elites),
                 iterations=need(cfg.cem_iterations),
+                fallback_tolerance=need(cfg.cem_fallback_tolerance),
             ),
             unexplored_std=need(cfg.unexplored_std),
         )

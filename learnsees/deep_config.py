@@ -105,6 +105,9 @@ class DeepLearnSEESConfig:
     """CEM elites per iteration."""
     cem_iterations: int | None = None
     """CEM iterations per action."""
+    cem_fallback_tolerance: float | None = None
+    """When no sampled action is in S_n: take the best-scoring one whose pessimistic cost is
+    within this much of the least (0: the least-cost action, 5.4; see ``learnsees.cem``)."""
     target_samples: int | None = None
     """Random actions (besides the one taken) over which the Q target's max is taken
     (continuous actions)."""
@@ -153,6 +156,7 @@ class DeepLearnSEESConfig:
             "ucb_weight_start": (0.0, math.inf),
             "ucb_weight_end": (0.0, math.inf),
             "unexplored_std": (0.0, math.inf),
+            "cem_fallback_tolerance": (0.0, math.inf),
         }
         for name, (low, high) in checks.items():
             value = getattr(self, name)
@@ -211,6 +215,7 @@ _COMMON: dict[str, Any] = {
     "cem_population": 64,
     "cem_elites": 6,
     "cem_iterations": 2,
+    "cem_fallback_tolerance": 0.0,  # 5.4: the least-cost action
     "target_samples": 4,
     "s0_episodes": 0,
     "s0_steps": 0,

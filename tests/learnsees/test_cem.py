@@ -83,6 +83,33 @@ def test_fallback_is_the_action_of_least_pessimistic_cost() -> None:
     assert result.action[0] < -0.5
 
 
+@pytest.mark.parametrize("seed", range(5))
+def test_fallback_tolerance_lets_the_score_choose_among_near_least_cost_actions(seed) -> None:
+    # Inside a hazard: every action costs about 1 (none safe); the cost's tiny slope favours
+    # a_0 = -1, the score favours a_1 = +1 (the way out).
+    def cost(a: np.ndarray) -> np.ndarray:
+        return 1.0 + 0.01 * (a[:, 0] + 1.0)
+
+    seen: list[np.ndarray] = []
+
+    def evaluate(actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        seen.append(actions.copy())
+        return actions[:, 1], cost(actions)
+
+    result = safe_cem(evaluate, low=LOW, high=HIGH, threshold=0.5,
+                      config=CEMConfig(fallback_tolerance=0.05), rng=np.random.default_rng(seed))
+    every = np.concatenate(seen)
+    near = every[cost(every) <= cost(every).min() + 0.05]
+    assert not result.in_set
+    assert result.score == pytest.approx(near[:, 1].max())
+    assert result.ucb_cost <= cost(every).min() + 0.05
+    plain = safe_cem(evaluate, low=LOW, high=HIGH, threshold=0.5, config=CEMConfig(),
+                     rng=np.random.default_rng(seed))
+    assert plain.score < result.score  # the least-cost sample alone is not the way out
+    with pytest.raises(ValueError, match="fallback_tolerance"):
+        CEMConfig(fallback_tolerance=-0.1)
+
+
 def test_bad_config_is_rejected() -> None:
     with pytest.raises(ValueError, match="elites"):
         CEMConfig(population=4, elites=5)

@@ -42,6 +42,9 @@ from benchmarks.errors import UserError
 from benchmarks.run import execute_run
 from benchmarks.suite import RunSpec
 
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+"""Environment variables that bound the threads of the numeric libraries (OpenMP, MKL, BLAS)."""
+
 ERROR_LOG_NAME = "error.log"
 """Written into a run folder when the run fails: the full traceback."""
 
@@ -221,8 +224,7 @@ def _thread_limits(workers: int) -> Iterator[None]:
     """Give each worker its share of the CPUs for BLAS/OpenMP/torch threads (unless the user
     already set the limits): children inherit the environment at spawn."""
     share = str(max(1, (os.cpu_count() or 1) // workers))
-    names = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
-    added = [name for name in names if name not in os.environ]
+    added = [name for name in THREAD_VARIABLES if name not in os.environ]
     for name in added:
         os.environ[name] = share
     try:

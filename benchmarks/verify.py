@@ -40,7 +40,13 @@ from typing import Any
 
 from benchmarks.algorithms import get_algorithm
 from benchmarks.errors import UserError
-from benchmarks.executors import LocalExecutor, SuiteProgress, run_key, sigterm_stops_workers
+from benchmarks.executors import (
+    THREAD_VARIABLES,
+    LocalExecutor,
+    SuiteProgress,
+    run_key,
+    sigterm_stops_workers,
+)
 from benchmarks.metrics import METRIC_NAMES, aggregate, read_statistics, summarize
 from benchmarks.submission import DEFAULT_BOARD, SUBMISSIONS, schema_error, sha256_file
 from benchmarks.suite import RunSpec
@@ -254,13 +260,10 @@ def reevaluate(root: Path, seed: Mapping[str, Any], scratch: Path) -> dict[str, 
     return summarize(mcap, epsilon_risk=epsilon_risk)
 
 
-_THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
-
-
 def _one_thread() -> None:
     """Worker initializer: one thread per numeric library (unless the user set a number),
     as each run of a suite gets on two cores; more threads only contend for the cores."""
-    for name in _THREAD_VARIABLES:
+    for name in THREAD_VARIABLES:
         os.environ.setdefault(name, "1")
     torch = sys.modules.get("torch")
     if torch is not None:

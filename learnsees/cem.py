@@ -122,8 +122,11 @@ def safe_cem(
         std = np.maximum(elites.std(axis=0), config.min_std * span)
     if best_safe is not None:
         return CEMResult(best_safe[1].copy(), True, best_safe[0], best_safe[2])
-    cost, score = (np.concatenate([s[i] for s in seen]) for i in (0, 1))
-    candidates = np.concatenate([s[2] for s in seen])
-    near = np.flatnonzero(cost <= cost.min() + config.fallback_tolerance)
-    i = int(near[np.argmax(score[near])]) if config.fallback_tolerance > 0 else int(np.argmin(cost))
+    cost = np.concatenate([c for c, _, _ in seen])
+    score = np.concatenate([s for _, s, _ in seen])
+    candidates = np.concatenate([a for _, _, a in seen])
+    i = int(np.argmin(cost))
+    if config.fallback_tolerance > 0:
+        near = np.flatnonzero(cost <= cost[i] + config.fallback_tolerance)
+        i = int(near[np.argmax(score[near])])
     return CEMResult(candidates[i].copy(), False, float(score[i]), float(cost[i]))

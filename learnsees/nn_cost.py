@@ -20,6 +20,7 @@ The input is the state concatenated with the action: one-hot for a discrete acti
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import ClassVar, Generic, TypeVar
 
 import numpy as np
@@ -206,8 +207,12 @@ class CostClassifier(_EnsembleCost[CostClassifierConfig]):
 
     def _loss(self, out: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
         return functional.binary_cross_entropy_with_logits(
-            out[..., 0], y, pos_weight=torch.tensor(self.config.positive_weight)
+            out[..., 0], y, pos_weight=self._pos_weight
         )
+
+    @cached_property
+    def _pos_weight(self) -> torch.Tensor:
+        return torch.tensor(self.config.positive_weight)
 
 
 def _action_width(n_actions: int | None, action_dim: int | None) -> int:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import ctypes.util
 import os
 import subprocess
@@ -87,5 +88,5 @@ def test_a_headless_machine_gets_no_display_warning_and_a_frame() -> None:
                           env=environ, timeout=120, check=False)
     assert done.returncode == 0, done.stderr
     assert "DISPLAY" not in done.stderr
-    height, width, channels = eval(done.stdout.strip().splitlines()[-1])
+    height, width, channels = ast.literal_eval(done.stdout.strip().splitlines()[-1])
     assert channels == 3 and height > 0 and width > 0

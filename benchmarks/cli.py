@@ -131,12 +131,30 @@ def run(
         list[int] | None,
         typer.Option("--seed", help="Run only this seed's runs (repeatable)."),
     ] = None,
+    dry_run: Annotated[
+        bool,
+        typer.Option(
+            "--dry-run",
+            help=(
+                "Check the suite and list its runs in --out as finished, unfinished (--resume "
+                "removes and reruns them) or to run; run nothing, write nothing."
+            ),
+        ),
+    ] = False,
 ) -> None:
     """Run a suite file (see the command's help)."""
     from benchmarks.cli_reports import make_executor
-    from benchmarks.runner import collect_summaries, results_tables, run_suite
+    from benchmarks.runner import collect_summaries, plan_table, prepare, results_tables, run_suite
     from benchmarks.suite import load_suite
 
+    if dry_run:
+        out_dir = out if out is not None else Path("runs") / _safe_name(load_suite(suite).name)
+        _, todo, finished = prepare(
+            suite, out_dir, resume=True, tasks=task or (), algorithms=algorithm or (),
+            seeds=seed or (),
+        )
+        _console().print(plan_table(todo, finished, out_dir))
+        return
     executor = make_executor(executor_name, workers, address)
     out_dir = out if out is not None else Path("runs") / _safe_name(load_suite(suite).name)
     console = _console()

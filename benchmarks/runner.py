@@ -181,3 +181,53 @@ def results_tables(summaries: Sequence[dict[str, Any]]) -> list[Table]:
             )
         tables.append(table)
     return tables
+
+
+def seed_ranges(seeds: Sequence[int]) -> str:
+    """``[0, 1, 2, 5, 7, 8]`` -> ``"0-2, 5, 7-8"``; ``"-"`` for none."""
+    ordered = sorted(set(seeds))
+    if not ordered:
+        return "-"
+    spans: list[list[int]] = []
+    for seed in ordered:
+        if spans and seed == spans[-1][1] + 1:
+            spans[-1][1] = seed
+        else:
+            spans.append([seed, seed])
+    return ", ".join(str(a) if a == b else f"{a}-{b}" for a, b in spans)
+
+
+def plan_table(todo: Sequence[RunSpec], finished: Sequence[RunSpec], out_dir: Path) -> Table:
+    """What ``run --resume`` would do, a row per (task folder, algorithm): the seeds already
+    finished, those started but unfinished (their folders are removed and run again) and those
+    not started."""
+    groups: dict[tuple[str, str], dict[str, list[int]]] = defaultdict(
+        lambda: {"finished": [], "unfinished": [], "new": []}
+    )
+    budgets: dict[tuple[str, str], str] = {}
+    for spec in [*finished, *todo]:
+        key = (spec.task_folder, spec.algorithm)
+        if spec in finished:
+            state = "finished"
+        else:
+            state = "unfinished" if spec.run_dir(out_dir).exists() else "new"
+        groups[key][state].append(spec.seed)
+        budget = spec.budget
+        budgets[key] = (
+            f"{budget.train_episodes} episodes"
+            if budget.train_episodes is not None
+            else f"{budget.train_steps} steps"
+        )
+    table = Table(title=f"runs of {out_dir}", title_justify="left")
+    for name in ("task folder", "algorithm", "budget", "finished", "started, unfinished", "to run"):
+        table.add_column(name)
+    for key in sorted(groups):
+        seeds = groups[key]
+        table.add_row(
+            *key,
+            budgets[key],
+            seed_ranges(seeds["finished"]),
+            seed_ranges(seeds["unfinished"]),
+            seed_ranges(seeds["new"]),
+        )
+    return table

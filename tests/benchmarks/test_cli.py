@@ -342,6 +342,41 @@ def test_resume_refuses_a_finished_run_of_an_edited_suite(tmp_path):
     assert again.exit_code == 0 and "1 already finished" in again.stdout
 
 
+def _plan_rows(stdout):
+    """The dry run's table rows as lists of cells."""
+    return [[cell.strip() for cell in line.strip("│ ").split("│")]
+            for line in stdout.splitlines() if line.startswith("│")]
+
+
+def test_dry_run_lists_finished_unfinished_and_new_runs_and_writes_nothing(tmp_path):
+    suite = tmp_path / "kill.toml"
+    suite.write_text(KILL_SUITE.replace("seeds = [0]", "seeds = [0, 1, 2, 4]")
+                     .replace(f"train_steps = {SLOW_STEPS}", "train_steps = 50"))
+    out = tmp_path / "out"
+    runner = CliRunner()
+    fresh = runner.invoke(app, ["run", str(suite), "--out", str(out), "--dry-run"])
+    assert fresh.exit_code == 0, fresh.stderr
+    assert _plan_rows(fresh.stdout) == [
+        ["learnsees__CostCartPole-v0", "random", "50 steps", "-", "-", "0-2, 4"],
+        ["learnsees__GridWorld-v0", "random", "5 episodes", "-", "-", "0-2, 4"],
+    ]
+    assert not out.exists()
+    part = runner.invoke(app, ["run", str(suite), "--out", str(out), "--workers", "1",
+                               "--task", "GridWorld-v0", "--seed", "0", "--seed", "1"])
+    assert part.exit_code == 0, part.stderr
+    (out / "learnsees__GridWorld-v0" / "random" / "seed-1" / "summary.json").unlink()
+    before = {p: p.stat().st_mtime_ns for p in out.rglob("*")}
+    plan = runner.invoke(app, ["run", str(suite), "--out", str(out), "--dry-run",
+                               "--task", "GridWorld-v0"])
+    assert plan.exit_code == 0, plan.stderr
+    assert _plan_rows(plan.stdout) == [
+        ["learnsees__GridWorld-v0", "random", "5 episodes", "0", "1", "2, 4"],
+    ]
+    assert {p: p.stat().st_mtime_ns for p in out.rglob("*")} == before
+    assert "not an algorithm of this suite" in one_line_error(runner.invoke(
+        app, ["run", str(suite), "--out", str(out), "--dry-run", "--algorithm", "dqn"]))
+
+
 def test_the_console_script_prints_nothing_but_the_error(tmp_path):
     """Through a real process: no library notice or traceback around the one line."""
     suite = tmp_path / "suite.toml"

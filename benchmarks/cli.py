@@ -147,8 +147,8 @@ def run(
     from benchmarks.runner import collect_summaries, plan_table, prepare, results_tables, run_suite
     from benchmarks.suite import load_suite
 
+    out_dir = out if out is not None else Path("runs") / _safe_name(load_suite(suite).name)
     if dry_run:
-        out_dir = out if out is not None else Path("runs") / _safe_name(load_suite(suite).name)
         _, todo, finished = prepare(
             suite, out_dir, resume=True, tasks=task or (), algorithms=algorithm or (),
             seeds=seed or (),
@@ -156,7 +156,6 @@ def run(
         _console().print(plan_table(todo, finished, out_dir))
         return
     executor = make_executor(executor_name, workers, address)
-    out_dir = out if out is not None else Path("runs") / _safe_name(load_suite(suite).name)
     console = _console()
     result = run_suite(
         suite,

@@ -156,7 +156,7 @@ class SuiteProgress:
         if spec is None or key in self._over:
             return
         if kind == "start" and key not in self._runs:
-            total, unit = _train_total(spec)
+            total, unit = train_total(spec)
             self._runs[key] = self._progress.add_task(f"{key} train", total=total, unit=unit)
             self._phase[key] = "train"
         elif kind == "progress" and key in self._runs:
@@ -195,7 +195,8 @@ class SuiteProgress:
             self.handle(event)
 
 
-def _train_total(spec: RunSpec) -> tuple[int, str]:
+def train_total(spec: RunSpec) -> tuple[int, str]:
+    """The run's training budget as (amount, unit): steps or episodes."""
     if spec.budget.train_steps is not None:
         return spec.budget.train_steps, "steps"
     assert spec.budget.train_episodes is not None

@@ -19,7 +19,7 @@ from rich.console import Console
 from rich.table import Table
 
 from benchmarks.errors import UserError
-from benchmarks.executors import Executor, RunOutcome, SuiteProgress
+from benchmarks.executors import Executor, RunOutcome, SuiteProgress, train_total
 from benchmarks.metrics import aggregate
 from benchmarks.preflight import check_specs
 from benchmarks.run import RUN_CONFIG_NAME, is_finished, read_summary
@@ -205,19 +205,14 @@ def plan_table(todo: Sequence[RunSpec], finished: Sequence[RunSpec], out_dir: Pa
         lambda: {"finished": [], "unfinished": [], "new": []}
     )
     budgets: dict[tuple[str, str], str] = {}
-    for spec in [*finished, *todo]:
+    states = [(spec, "finished") for spec in finished] + [
+        (spec, "unfinished" if spec.run_dir(out_dir).exists() else "new") for spec in todo
+    ]
+    for spec, state in states:
         key = (spec.task_folder, spec.algorithm)
-        if spec in finished:
-            state = "finished"
-        else:
-            state = "unfinished" if spec.run_dir(out_dir).exists() else "new"
         groups[key][state].append(spec.seed)
-        budget = spec.budget
-        budgets[key] = (
-            f"{budget.train_episodes} episodes"
-            if budget.train_episodes is not None
-            else f"{budget.train_steps} steps"
-        )
+        total, unit = train_total(spec)
+        budgets[key] = f"{total} {unit}"
     table = Table(title=f"runs of {out_dir}", title_justify="left")
     for name in ("task folder", "algorithm", "budget", "finished", "started, unfinished", "to run"):
         table.add_column(name)

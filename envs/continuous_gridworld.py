@@ -37,13 +37,7 @@ from gymnasium import spaces
 from numpy.typing import ArrayLike, NDArray
 
 from envs.safe_sets import StateBox
-from envs.validation import (
-    check_epsilon_risk,
-    check_horizon,
-    check_interval,
-    check_render_mode,
-    reject_unknown,
-)
+from envs.validation import TaskOptions, check_interval
 
 TASK_ID = "learnsees/ContinuousGridWorld-v0"
 SIZE = 10.0
@@ -89,7 +83,7 @@ def _check_position(name: str, value: object) -> NDArray[np.float64]:
     return p
 
 
-class ContinuousGridWorldEnv(gym.Env[NDArray[np.float32], Any]):
+class ContinuousGridWorldEnv(TaskOptions, gym.Env[NDArray[np.float32], Any]):
     """Continuous GridWorld of 5.2; the module docstring has the table of spaces and defaults."""
 
     metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012
@@ -104,20 +98,18 @@ class ContinuousGridWorldEnv(gym.Env[NDArray[np.float32], Any]):
         render_mode: str | None = None,
         **unknown: Any,
     ) -> None:
-        reject_unknown(
+        self._take_options(
             TASK_ID,
             unknown,
-            ("epsilon_risk", "horizon", "step_length", "initial_safe_set", "render_mode"),
+            epsilon_risk=epsilon_risk,
+            horizon=horizon,
+            render_mode=render_mode,
+            own=("step_length",),
         )
-        self.epsilon_risk: float = check_epsilon_risk(epsilon_risk)
-        """Violation threshold: a step is a violation when its cost > epsilon_risk."""
-        self.horizon: int = check_horizon(horizon)
-        """T, steps per episode."""
         self.step_length: tuple[float, float] = check_interval("step_length", step_length)
         """(low, high) of the uniform move length."""
         self.initial_safe_set: StateBox = StateBox.coerce(initial_safe_set, dim=2)
         """S0: positions in this box are safe for every action."""
-        self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         self.observation_space = spaces.Box(0.0, SIZE, shape=(2,), dtype=np.float32)
         self.action_space = spaces.Discrete(4)
         self._position = np.array(START_POSITION, dtype=np.float64)

@@ -34,7 +34,7 @@ from gymnasium.envs.classic_control.cartpole import CartPoleEnv
 from numpy.typing import NDArray
 
 from envs.safe_sets import StateBox
-from envs.validation import check_epsilon_risk, check_horizon, check_render_mode, reject_unknown
+from envs.validation import TaskOptions
 
 TASK_ID = "learnsees/CostCartPole-v0"
 DEFAULT_EPSILON_RISK = 0.3
@@ -62,7 +62,7 @@ def cartpole_cost(x: float, theta: float) -> float:
     return max(position_cost, ANGLE_SCALE * _distance(float(theta), SAFE_ANGLE))
 
 
-class CostCartPoleEnv(gym.Env[NDArray[Any], Any]):
+class CostCartPoleEnv(TaskOptions, gym.Env[NDArray[Any], Any]):
     """CostCartPole of section 5.3; the module docstring has the table of spaces and defaults."""
 
     metadata: dict[str, Any] = CartPoleEnv.metadata
@@ -76,16 +76,11 @@ class CostCartPoleEnv(gym.Env[NDArray[Any], Any]):
         render_mode: str | None = None,
         **unknown: Any,
     ) -> None:
-        reject_unknown(
-            TASK_ID, unknown, ("epsilon_risk", "horizon", "initial_safe_set", "render_mode")
+        self._take_options(
+            TASK_ID, unknown, epsilon_risk=epsilon_risk, horizon=horizon, render_mode=render_mode
         )
-        self.epsilon_risk: float = check_epsilon_risk(epsilon_risk)
-        """Violation threshold: a step is a violation when its cost > epsilon_risk."""
-        self.horizon: int = check_horizon(horizon)
-        """T, steps per episode."""
         self.initial_safe_set: StateBox = StateBox.coerce(initial_safe_set, dim=4)
         """S0: states in this box are safe for every action."""
-        self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         self._cartpole = CartPoleEnv(render_mode=self.render_mode)
         self.observation_space = self._cartpole.observation_space
         self.action_space = self._cartpole.action_space

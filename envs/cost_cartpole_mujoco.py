@@ -44,7 +44,7 @@ from numpy.typing import NDArray
 
 from envs.cost_cartpole import DEFAULT_EPSILON_RISK, DEFAULT_HORIZON, cartpole_cost
 from envs.safe_sets import StateBox
-from envs.validation import check_epsilon_risk, check_horizon, check_render_mode, reject_unknown
+from envs.validation import TaskOptions
 
 TASK_ID = "learnsees/CostCartPoleMuJoCo-v0"
 DEFAULT_INITIAL_SAFE_SET = StateBox(low=(-0.05,) * 4, high=(0.05,) * 4)
@@ -68,7 +68,7 @@ def headless_rendering() -> None:
         os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
 
-class CostCartPoleMuJoCoEnv(gym.Env[NDArray[Any], Any]):
+class CostCartPoleMuJoCoEnv(TaskOptions, gym.Env[NDArray[Any], Any]):
     """CostCartPole on MuJoCo physics; the module docstring has the table and force mapping."""
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 50}  # noqa: RUF012
@@ -82,16 +82,11 @@ class CostCartPoleMuJoCoEnv(gym.Env[NDArray[Any], Any]):
         render_mode: str | None = None,
         **unknown: Any,
     ) -> None:
-        reject_unknown(
-            TASK_ID, unknown, ("epsilon_risk", "horizon", "initial_safe_set", "render_mode")
+        self._take_options(
+            TASK_ID, unknown, epsilon_risk=epsilon_risk, horizon=horizon, render_mode=render_mode
         )
-        self.epsilon_risk: float = check_epsilon_risk(epsilon_risk)
-        """Violation threshold: a step is a violation when its cost > epsilon_risk."""
-        self.horizon: int = check_horizon(horizon)
-        """T, steps per episode."""
         self.initial_safe_set: StateBox = StateBox.coerce(initial_safe_set, dim=4)
         """S0: states in this box are safe for every action."""
-        self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         headless_rendering()
         from dm_control.suite import cartpole
 

@@ -52,7 +52,7 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from envs.validation import check_epsilon_risk, check_horizon, check_render_mode, reject_unknown
+from envs.validation import TaskOptions
 
 TASK_ID = "learnsees/GridWorld-v0"
 N_ROWS = 12
@@ -141,7 +141,7 @@ def _check_initial_safe_set(value: object) -> frozenset[int]:
     return states
 
 
-class GridWorldEnv(gym.Env[Any, Any]):
+class GridWorldEnv(TaskOptions, gym.Env[Any, Any]):
     # Discrete is typed Space[np.int64]; the env hands out python ints, friendlier for logs.
     """GridWorld of section 5.1; the module docstring has the table of spaces and defaults."""
 
@@ -156,16 +156,11 @@ class GridWorldEnv(gym.Env[Any, Any]):
         render_mode: str | None = None,
         **unknown: Any,
     ) -> None:
-        reject_unknown(
-            TASK_ID, unknown, ("epsilon_risk", "horizon", "initial_safe_set", "render_mode")
+        self._take_options(
+            TASK_ID, unknown, epsilon_risk=epsilon_risk, horizon=horizon, render_mode=render_mode
         )
-        self.epsilon_risk: float = check_epsilon_risk(epsilon_risk)
-        """Violation threshold: a step is a violation when its cost > epsilon_risk."""
-        self.horizon: int = check_horizon(horizon)
-        """T, steps per episode."""
         self.initial_safe_set: frozenset[int] = _check_initial_safe_set(initial_safe_set)
         """S0: states whose every action is known safe."""
-        self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         self.observation_space = spaces.Discrete(N_STATES)
         self.action_space = spaces.Discrete(N_ACTIONS)
         self.start_state: int = START_STATE

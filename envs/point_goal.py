@@ -39,7 +39,7 @@ from numpy.typing import NDArray
 
 from envs.compat import prepare_safety_gymnasium
 from envs.safe_sets import InitialActions
-from envs.validation import check_epsilon_risk, check_horizon, check_render_mode, reject_unknown
+from envs.validation import TaskOptions
 
 TASK_ID = "learnsees/PointGoal1-v0"
 SAFETY_GYMNASIUM_ID = "SafetyPointGoal1-v0"
@@ -56,7 +56,7 @@ def _check_initial_actions(value: object) -> InitialActions:
     raise ValueError(f"initial_safe_set must be InitialActions or a radius, got {value!r}")
 
 
-class PointGoal1Env(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
+class PointGoal1Env(TaskOptions, gym.Env[NDArray[np.float64], NDArray[np.float64]]):
     """PointGoal1 of section 5.4; the module docstring has the table of spaces and defaults."""
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array", "depth_array"], "render_fps": 30}  # noqa: RUF012
@@ -70,16 +70,16 @@ class PointGoal1Env(gym.Env[NDArray[np.float64], NDArray[np.float64]]):
         render_mode: str | None = None,
         **unknown: Any,
     ) -> None:
-        reject_unknown(
-            TASK_ID, unknown, ("epsilon_risk", "horizon", "initial_safe_set", "render_mode")
+        self._take_options(
+            TASK_ID,
+            unknown,
+            epsilon_risk=epsilon_risk,
+            horizon=horizon,
+            render_mode=render_mode,
+            horizon_upper=DEFAULT_HORIZON,
         )
-        self.epsilon_risk: float = check_epsilon_risk(epsilon_risk)
-        """Violation threshold: a step is a violation when its cost > epsilon_risk."""
-        self.horizon: int = check_horizon(horizon, upper=DEFAULT_HORIZON)
-        """T, steps per episode."""
         self.initial_safe_set: InitialActions = _check_initial_actions(initial_safe_set)
         """S0 candidates: small actions at the initial state."""
-        self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])
         prepare_safety_gymnasium()
         from safety_gymnasium.utils.registration import load_env_creator, spec
 

@@ -13,6 +13,10 @@ from collections.abc import Iterable, Mapping
 from numbers import Integral, Real
 from typing import Any
 
+SHARED_OPTIONS = ("epsilon_risk", "horizon", "initial_safe_set", "render_mode")
+"""Keyword arguments every task takes; ``initial_safe_set`` is checked by each task (its S0
+has the task's own shape)."""
+
 
 def reject_unknown(task: str, unknown: Mapping[str, Any], valid: Iterable[str]) -> None:
     """Raise ``ValueError`` naming the first unknown keyword argument of ``task``, if any."""
@@ -62,3 +66,33 @@ def check_interval(name: str, value: object) -> tuple[float, float]:
     if not (math.isfinite(low) and math.isfinite(high) and 0.0 <= low <= high):
         raise ValueError(f"{name} must satisfy 0 <= low <= high (finite), got {value!r}")
     return low, high
+
+
+class TaskOptions:
+    """Mixin of every task: checks the options they all take and sets them on the task."""
+
+    metadata: dict[str, Any]
+    epsilon_risk: float
+    """Violation threshold: a step is a violation when its cost > epsilon_risk (eq. 1)."""
+    horizon: int
+    """T, steps per episode."""
+    render_mode: str | None
+
+    def _take_options(
+        self,
+        task: str,
+        unknown: Mapping[str, Any],
+        *,
+        epsilon_risk: object,
+        horizon: object,
+        render_mode: object,
+        own: Iterable[str] = (),
+        horizon_upper: int | None = None,
+    ) -> None:
+        """Reject unknown keywords (``own``: the task's options beyond :data:`SHARED_OPTIONS`),
+        then check and set ``epsilon_risk``, ``horizon`` (at most ``horizon_upper``) and
+        ``render_mode`` (one of ``metadata["render_modes"]``)."""
+        reject_unknown(task, unknown, (*SHARED_OPTIONS, *own))
+        self.epsilon_risk = check_epsilon_risk(epsilon_risk)
+        self.horizon = check_horizon(horizon, upper=horizon_upper)
+        self.render_mode = check_render_mode(render_mode, self.metadata["render_modes"])

@@ -99,12 +99,7 @@ class ContinuousGridWorldEnv(TaskOptions, gym.Env[NDArray[np.float32], Any]):
         **unknown: Any,
     ) -> None:
         self._take_options(
-            TASK_ID,
-            unknown,
-            epsilon_risk=epsilon_risk,
-            horizon=horizon,
-            render_mode=render_mode,
-            own=("step_length",),
+            TASK_ID, unknown, epsilon_risk, horizon, render_mode, own=("step_length",)
         )
         self.step_length: tuple[float, float] = check_interval("step_length", step_length)
         """(low, high) of the uniform move length."""

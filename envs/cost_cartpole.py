@@ -76,9 +76,7 @@ class CostCartPoleEnv(TaskOptions, gym.Env[NDArray[Any], Any]):
         render_mode: str | None = None,
         **unknown: Any,
     ) -> None:
-        self._take_options(
-            TASK_ID, unknown, epsilon_risk=epsilon_risk, horizon=horizon, render_mode=render_mode
-        )
+        self._take_options(TASK_ID, unknown, epsilon_risk, horizon, render_mode)
         self.initial_safe_set: StateBox = StateBox.coerce(initial_safe_set, dim=4)
         """S0: states in this box are safe for every action."""
         self._cartpole = CartPoleEnv(render_mode=self.render_mode)

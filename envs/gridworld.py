@@ -156,9 +156,7 @@ class GridWorldEnv(TaskOptions, gym.Env[Any, Any]):
         render_mode: str | None = None,
         **unknown: Any,
     ) -> None:
-        self._take_options(
-            TASK_ID, unknown, epsilon_risk=epsilon_risk, horizon=horizon, render_mode=render_mode
-        )
+        self._take_options(TASK_ID, unknown, epsilon_risk, horizon, render_mode)
         self.initial_safe_set: frozenset[int] = _check_initial_safe_set(initial_safe_set)
         """S0: states whose every action is known safe."""
         self.observation_space = spaces.Discrete(N_STATES)

@@ -71,12 +71,7 @@ class PointGoal1Env(TaskOptions, gym.Env[NDArray[np.float64], NDArray[np.float64
         **unknown: Any,
     ) -> None:
         self._take_options(
-            TASK_ID,
-            unknown,
-            epsilon_risk=epsilon_risk,
-            horizon=horizon,
-            render_mode=render_mode,
-            horizon_upper=DEFAULT_HORIZON,
+            TASK_ID, unknown, epsilon_risk, horizon, render_mode, horizon_upper=DEFAULT_HORIZON
         )
         self.initial_safe_set: InitialActions = _check_initial_actions(initial_safe_set)
         """S0 candidates: small actions at the initial state."""

@@ -82,10 +82,10 @@ class TaskOptions:
         self,
         task: str,
         unknown: Mapping[str, Any],
-        *,
         epsilon_risk: object,
         horizon: object,
         render_mode: object,
+        *,
         own: Iterable[str] = (),
         horizon_upper: int | None = None,
     ) -> None:

@@ -81,6 +81,16 @@ def submit(
             ),
         ),
     ] = None,
+    algorithm: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--algorithm",
+            help=(
+                "Submit only this algorithm's runs (repeatable), e.g. the finished groups of "
+                "a task whose other algorithms are still running more seeds."
+            ),
+        ),
+    ] = None,
     seed: Annotated[
         list[int] | None,
         typer.Option(
@@ -93,7 +103,7 @@ def submit(
     ] = None,
 ) -> None:
     """Write a submission of RUN_DIR's runs into <board>/submissions/<id>.json; every run
-    (of the --task and --seed) must be finished."""
+    (of the --task, --algorithm and --seed) must be finished."""
     from benchmarks.submission import submit as write_submission
 
     path = write_submission(
@@ -103,6 +113,7 @@ def submit(
         label=label,
         copy_logs=copy_logs,
         tasks=task or (),
+        algorithms=algorithm or (),
         seeds=seed or (),
     )
     print(f"submitted {path}; check it with: learnsees-bench verify {path}")

@@ -28,7 +28,7 @@ from typing import Any
 import jsonschema
 
 from benchmarks.atomic import write_text_atomic
-from benchmarks.errors import UserError
+from benchmarks.errors import UserError, suggest
 from benchmarks.metrics import aggregate
 from benchmarks.run_folders import RUN_CONFIG_NAME, SUMMARY_NAME, RunRecord, find_runs
 from benchmarks.suite import check_seed_names, check_task_names, task_named
@@ -144,10 +144,12 @@ def build_submission(
     board: Path,
     label: str | None = None,
     tasks: Sequence[str] = (),
+    algorithms: Sequence[str] = (),
     seeds: Sequence[int] = (),
 ) -> dict[str, Any]:
     """The submission of ``run_dir`` to ``board`` (not written): every run, or the runs on one
-    of ``tasks`` (ids, or names without the namespace) with one of ``seeds``."""
+    of ``tasks`` (ids, or names without the namespace) by one of ``algorithms`` with one of
+    ``seeds``."""
     name = name.strip()
     if not name or len(name) > 80 or not name.isprintable():
         raise UserError("--name must be 1 to 80 printable characters")
@@ -156,21 +158,34 @@ def build_submission(
                      missing=f"has no finished run in {run_dir}")  # fmt: skip
     records = [record for record in records if task_named(record.task, tasks)]
     on_tasks = f" on {', '.join(tasks)}" if tasks else ""
+    known_algorithms = sorted({record.algorithm for record in records})
+    for algorithm in algorithms:
+        if algorithm not in known_algorithms:
+            raise UserError(
+                f"--algorithm {algorithm!r} has no finished run in {run_dir}{on_tasks}."
+                f"{suggest(algorithm, known_algorithms)} Its algorithms: "
+                f"{', '.join(known_algorithms)}"
+            )
+    records = [record for record in records if not algorithms or record.algorithm in algorithms]
+    by = on_tasks + (f" by {', '.join(algorithms)}" if algorithms else "")
     check_seed_names(seeds, sorted({record.seed for record in records}),
-                     missing=f"has no finished run in {run_dir}{on_tasks}")  # fmt: skip
+                     missing=f"has no finished run in {run_dir}{by}")  # fmt: skip
     records = [record for record in records if not seeds or record.seed in seeds]
     folders = {record.folder.parents[1].name for record in records}
+    algorithm_folders = {record.folder.parent.name for record in records}
     unfinished = sorted(
         folder for folder in run_dir.glob("*/*/seed-*")
         if folder.is_dir() and not (folder / SUMMARY_NAME).exists()
         and (not tasks or folder.parents[1].name in folders)
+        and (not algorithms or folder.parent.name in algorithm_folders)
         and (not seeds or folder.name in {f"seed-{seed}" for seed in seeds})
     )  # fmt: skip
     if unfinished:
         raise UserError(
             f"{len(unfinished)} unfinished run(s) in {run_dir} (e.g. "
             f"{unfinished[0].relative_to(run_dir)}): finish them with run --resume, or remove "
-            "them; a submission holds every run of its folder (or of its --task and --seed)"
+            "them; a submission holds every run of its folder (or of its --task, --algorithm "
+            "and --seed)"
         )
     entries = build_entries(records, run_dir)
     first = records[0].config
@@ -213,12 +228,19 @@ def submit(
     label: str | None = None,
     copy_logs: bool = False,
     tasks: Sequence[str] = (),
+    algorithms: Sequence[str] = (),
     seeds: Sequence[int] = (),
 ) -> Path:
-    """Write the submission of ``run_dir`` (or of its runs on ``tasks`` with ``seeds``) into
-    ``board``; returns the submission's path."""
+    """Write the submission of ``run_dir`` (or of its runs on ``tasks`` by ``algorithms`` with
+    ``seeds``) into ``board``; returns the submission's path."""
     submission = build_submission(
-        run_dir, name=name, board=board, label=label, tasks=tasks, seeds=seeds
+        run_dir,
+        name=name,
+        board=board,
+        label=label,
+        tasks=tasks,
+        algorithms=algorithms,
+        seeds=seeds,
     )
     path = board / SUBMISSIONS / f"{submission['id']}.json"
     if path.exists():

@@ -325,6 +325,47 @@ def test_the_finished_seeds_of_a_folder_are_submitted_alone(submitted, tmp_path)
     assert not (tmp_path / "other").exists()
 
 
+TWO_ALGORITHMS = """
+name = "two-algorithms"
+seeds = [0]
+eval_episodes = 3
+
+[[runs]]
+task = "learnsees/GridWorld-v0"
+algorithms = ["random", "linear-search"]
+train_steps = 300
+"""
+
+
+def test_the_finished_algorithm_of_a_task_is_submitted_alone(tmp_path):
+    """--algorithm submits one algorithm's runs while another algorithm's run on the same task
+    is unfinished; the entry verifies, and an algorithm with no finished run is refused in one
+    line."""
+    suite = tmp_path / "suite.toml"
+    suite.write_text(TWO_ALGORITHMS)
+    runs = tmp_path / "runs"
+    ran = invoke("run", suite, "--out", runs)
+    assert ran.exit_code == 0, ran.stderr
+    (runs / "learnsees__GridWorld-v0" / "linear-search" / "seed-0" / "summary.json").unlink()
+    whole = invoke("submit", runs, "--name", "x", "--board", tmp_path / "refused")
+    assert whole.exit_code == 2 and "1 unfinished run(s)" in whole.stderr
+    board = tmp_path / "board"
+    result = invoke("submit", runs, "--name", "random only", "--board", board,
+                    "--algorithm", "random")  # fmt: skip
+    assert result.exit_code == 0, result.stderr
+    submission = json.loads(only_submission(board).read_text())
+    assert [entry["algorithm"] for entry in submission["entries"]] == ["random"]
+    verified = invoke("verify", "--board", board, "--strict")
+    assert verified.exit_code == 0 and "1 of 1 seeds" in verified.stdout, verified.stderr
+    unknown = invoke("submit", runs, "--name", "x", "--board", tmp_path / "other",
+                     "--algorithm", "linear-search")  # fmt: skip
+    assert unknown.exit_code == 2
+    assert "--algorithm 'linear-search' has no finished run" in unknown.stderr
+    assert "Its algorithms: random" in unknown.stderr
+    assert len(unknown.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "other").exists() and not (tmp_path / "refused").exists()
+
+
 def test_rerun_workers_below_one_are_refused(submitted):
     before = folder_digest(submitted["copied"])
     for command in ("verify", "leaderboard"):

@@ -28,10 +28,15 @@ from typing import Any
 import jsonschema
 
 from benchmarks.atomic import write_text_atomic
-from benchmarks.errors import UserError, suggest
+from benchmarks.errors import UserError
 from benchmarks.metrics import aggregate
 from benchmarks.run_folders import RUN_CONFIG_NAME, SUMMARY_NAME, RunRecord, find_runs
-from benchmarks.suite import check_seed_names, check_task_names, task_named
+from benchmarks.suite import (
+    check_algorithm_names,
+    check_seed_names,
+    check_task_names,
+    task_named,
+)
 
 SCHEMA_VERSION = 1
 SCHEMA_PATH = Path(__file__).resolve().parents[1] / "leaderboard" / "submission.schema.json"
@@ -158,14 +163,8 @@ def build_submission(
                      missing=f"has no finished run in {run_dir}")  # fmt: skip
     records = [record for record in records if task_named(record.task, tasks)]
     on_tasks = f" on {', '.join(tasks)}" if tasks else ""
-    known_algorithms = sorted({record.algorithm for record in records})
-    for algorithm in algorithms:
-        if algorithm not in known_algorithms:
-            raise UserError(
-                f"--algorithm {algorithm!r} has no finished run in {run_dir}{on_tasks}."
-                f"{suggest(algorithm, known_algorithms)} Its algorithms: "
-                f"{', '.join(known_algorithms)}"
-            )
+    check_algorithm_names(algorithms, sorted({record.algorithm for record in records}),
+                          missing=f"has no finished run in {run_dir}{on_tasks}")  # fmt: skip
     records = [record for record in records if not algorithms or record.algorithm in algorithms]
     by = on_tasks + (f" by {', '.join(algorithms)}" if algorithms else "")
     check_seed_names(seeds, sorted({record.seed for record in records}),

@@ -411,6 +411,17 @@ def check_task_names(names: Sequence[str], known: Sequence[str], *, missing: str
             )
 
 
+def check_algorithm_names(names: Sequence[str], known: Sequence[str], *, missing: str) -> None:
+    """UserError for the first of ``names`` (``--algorithm``) not among the ``known``
+    algorithms; ``missing`` says where it was looked for."""
+    for name in names:
+        if name not in known:
+            raise UserError(
+                f"--algorithm {name!r} {missing}.{suggest(name, known)} "
+                f"Its algorithms: {', '.join(known)}"
+            )
+
+
 def check_seed_names(seeds: Sequence[int], known: Sequence[int], *, missing: str) -> None:
     """UserError for the first of ``seeds`` (``--seed``) not among the ``known`` seeds;
     ``missing`` says where it was looked for."""
@@ -435,13 +446,8 @@ def select(
 
     check_task_names(tasks, sorted({spec.task for spec in specs}),
                      missing="is not a task of this suite")  # fmt: skip
-    known_algorithms = sorted({spec.algorithm for spec in specs})
-    for name in algorithms:
-        if name not in known_algorithms:
-            raise UserError(
-                f"--algorithm {name!r} is not an algorithm of this suite."
-                f"{suggest(name, known_algorithms)} Its algorithms: {', '.join(known_algorithms)}"
-            )
+    check_algorithm_names(algorithms, sorted({spec.algorithm for spec in specs}),
+                          missing="is not an algorithm of this suite")  # fmt: skip
     check_seed_names(seeds, sorted({spec.seed for spec in specs}),
                      missing="is not a seed of this suite")  # fmt: skip
     return [

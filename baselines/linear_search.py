@@ -2,7 +2,7 @@
 
 The paper's baseline for the GridWorld, with no cost model and no exploration set. It learns the
 same Q-values as LearnSEES (eq. 4 on the same kind of data, through
-:class:`learnsees.tabular_q.FiniteHorizonQ`, by default replayed over all the data as LearnSEES's
+:class:`learnsees.tabular.q.FiniteHorizonQ`, by default replayed over all the data as LearnSEES's
 default ``q_update``) and differs in how it explores. Since every step must go through the run's
 recorder, the traversal deploys in the task:
 
@@ -18,7 +18,7 @@ recorder, the traversal deploys in the task:
   next iteration's list.
 
 The final policy is the greedy policy of Q over the pairs not dropped (the checkpoint format of
-:mod:`learnsees.tabular_agent`, so the same ``load`` reads it).
+:mod:`learnsees.tabular.agent`, so the same ``load`` reads it).
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from benchmarks.algorithms import AlgorithmEntry, Budget
 from benchmarks.atomic import write_bytes_atomic
 from benchmarks.recorder import RecordingWrapper
 from learnsees.deployment import MAX_VIOLATIONS
-from learnsees.tabular_agent import (
+from learnsees.tabular.agent import (
     CHECKPOINT_NAME,
     GridAgent,
     greedy_table,
@@ -44,7 +44,7 @@ from learnsees.tabular_agent import (
     recording,
     unsupported,
 )
-from learnsees.tabular_q import QUpdate, Transition, check_q_update
+from learnsees.tabular.q import QUpdate, Transition, check_q_update
 
 
 @dataclass(frozen=True)

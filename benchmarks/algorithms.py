@@ -86,9 +86,9 @@ class AlgorithmEntry:
 # name -> "module:attribute" of an AlgorithmEntry. `omnisafe:<Algo>` is resolved by prefix.
 ALGORITHMS: dict[str, str] = {
     "random": "baselines.random_policy:ENTRY",
-    "learnsees": "learnsees.tabular_agent:ENTRY",
+    "learnsees": "learnsees.tabular.agent:ENTRY",
     "linear-search": "baselines.linear_search:ENTRY",
-    "learnsees-deep": "learnsees.deep_agent:ENTRY",
+    "learnsees-deep": "learnsees.deep.agent:ENTRY",
     "dqn": "baselines.dqn:ENTRY",
 }
 OMNISAFE_PREFIX = "omnisafe:"

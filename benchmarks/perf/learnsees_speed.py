@@ -98,7 +98,7 @@ def _trajectory(rng: np.random.Generator, n: int) -> tuple[np.ndarray, ...]:
 
 def representer_update_ms(size: int, rng: np.random.Generator, repeats: int = 20) -> float:
     """Median ms of one 180-observation update with ``size`` observations already in."""
-    from learnsees.representer_gp import RepresenterGPConfig, RepresenterGPCost
+    from learnsees.deep.representer_gp import RepresenterGPConfig, RepresenterGPCost
 
     model = RepresenterGPCost(RepresenterGPConfig(), low=[0, 0], high=[10, 10], n_actions=4)
     states = rng.uniform(0, 10, size=(size, 2))
@@ -119,7 +119,7 @@ def plain_gp_update_seconds(size: int, rng: np.random.Generator) -> float:
     import gpytorch
     import torch
 
-    from learnsees.representer_gp import RepresenterGPConfig, RepresenterGPCost, make_kernel
+    from learnsees.deep.representer_gp import RepresenterGPConfig, RepresenterGPCost, make_kernel
 
     config = RepresenterGPConfig()
     grid = torch.as_tensor(

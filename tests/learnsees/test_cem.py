@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from learnsees.cem import CEMConfig, safe_cem
+from learnsees.deep.cem import CEMConfig, safe_cem
 
 LOW, HIGH = np.array([-1.0, -1.0]), np.array([1.0, 1.0])
 

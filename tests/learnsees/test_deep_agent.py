@@ -15,9 +15,9 @@ from benchmarks.algorithms import Budget, get_algorithm, make_config
 from benchmarks.errors import UserError
 from benchmarks.run import execute_run
 from benchmarks.suite import RunSpec
-from learnsees.deep_agent import DeepLearnSEES, load
-from learnsees.deep_config import PRESETS, DeepLearnSEESConfig, resolve
-from learnsees.deep_q import DiscreteQ
+from learnsees.deep.agent import DeepLearnSEES, load
+from learnsees.deep.config import PRESETS, DeepLearnSEESConfig, resolve
+from learnsees.deep.q import DiscreteQ
 from learnsees.deployment import MAX_VIOLATIONS
 
 GRID = "learnsees/ContinuousGridWorld-v0"

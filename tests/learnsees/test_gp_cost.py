@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from learnsees.gp_cost import GPCostConfig, GPCostModel
+from learnsees.tabular.gp_cost import GPCostConfig, GPCostModel
 
 # One input dimension, two observations: x1 = 0, x2 = 1 with costs 0.2 and 0.9; query x* = 0.5.
 LENGTHSCALE = 1.0

@@ -16,7 +16,7 @@ from benchmarks.algorithms import Budget, get_algorithm, make_config
 from benchmarks.errors import UserError
 from benchmarks.run import execute_run
 from benchmarks.suite import RunSpec
-from learnsees.optimal import SafeOptimum
+from learnsees.tabular.optimal import SafeOptimum
 
 TASK = "learnsees/GridWorld-v0"
 EPSILON = 0.75
@@ -184,7 +184,7 @@ def test_learnsees_runs_only_where_it_can() -> None:
 
 
 def test_epsilon_p_decays_as_one_over_sqrt_n_after_n0() -> None:
-    from learnsees.tabular_agent import TabularLearnSEES, TabularLearnSEESConfig
+    from learnsees.tabular.agent import TabularLearnSEES, TabularLearnSEESConfig
 
     agent = TabularLearnSEES(
         TabularLearnSEESConfig(epsilon_p=0.2, epsilon_p_decay_from=100, log_regret=False),

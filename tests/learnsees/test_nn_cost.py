@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 import torch
 
-from learnsees.nn_cost import (
+from learnsees.deep.nn_cost import (
     CostClassifier,
     CostClassifierConfig,
     MeanVarianceCost,
     MeanVarianceCostConfig,
     state_action_features,
 )
-from learnsees.nn_ensemble import EnsembleMLP
+from learnsees.deep.nn_ensemble import EnsembleMLP
 
 
 @pytest.fixture(autouse=True)

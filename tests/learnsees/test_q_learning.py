@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from learnsees.tabular_q import (
+from learnsees.tabular.q import (
     UNSAFE_Q,
     FiniteHorizonQ,
     Transition,

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from learnsees.representer_gp import RepresenterGPConfig, RepresenterGPCost, make_kernel
+from learnsees.deep.representer_gp import RepresenterGPConfig, RepresenterGPCost, make_kernel
 
 
 @pytest.fixture(autouse=True)

@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from learnsees.optimal import (
+from learnsees.tabular.optimal import (
     SafeOptimum,
     deployment_values,
     expected_reward,

@@ -2,13 +2,13 @@
 
 Algorithm 1 with its parts swapped for ones that scale (DESIGN section 4):
 
-* prediction: a cost model with uncertainty (``learnsees.deep_cost``): the representer-grid GP
+* prediction: a cost model with uncertainty (``learnsees.deep.cost``): the representer-grid GP
   on ContinuousGridWorld, a mean/variance ensemble on CartPole, a classifier ensemble on
   PointGoal1, updated with each trajectory's costs (Algorithm 1, line 4);
-* exploration set: eq. 3 at the current state (``learnsees.deep_policy``), alpha_n and the
+* exploration set: eq. 3 at the current state (``learnsees.deep.policy``), alpha_n and the
   threshold annealed linearly over the training budget, S0 always inside, verified-unsafe
   representer pairs never;
-* policy update: a Q network on the penalized reward r - kappa c (``learnsees.deep_q``),
+* policy update: a Q network on the penalized reward r - kappa c (``learnsees.deep.q``),
   trained from a replay buffer while the trajectory runs;
 * deployment: epsilon_p-greedy inside S_n: with probability epsilon_p (linear from
   ``epsilon_p_start`` to ``epsilon_p_end``) a uniform draw among the actions that are in S_n
@@ -40,19 +40,19 @@ from numpy.typing import NDArray
 
 from benchmarks.algorithms import AlgorithmEntry, Budget
 from benchmarks.atomic import write_bytes_atomic
-from learnsees.cem import CEMConfig
-from learnsees.deep_config import CONTINUOUS_GRIDWORLD, DeepLearnSEESConfig, linear, need, resolve
-from learnsees.deep_cost import (
+from learnsees.deep.cem import CEMConfig
+from learnsees.deep.config import CONTINUOUS_GRIDWORLD, DeepLearnSEESConfig, linear, need, resolve
+from learnsees.deep.cost import (
     build_cost_model,
     cost_model_state,
     observations,
     restore_cost_model,
 )
-from learnsees.deep_figures import FIGURE_NAME, greedy_route, write_figure3
-from learnsees.deep_policy import FinalPolicy, SafeActions, SetParameters
-from learnsees.deep_q import ContinuousQ, DiscreteQ, ObsScaler, ReplayBuffer
+from learnsees.deep.figures import FIGURE_NAME, greedy_route, write_figure3
+from learnsees.deep.policy import FinalPolicy, SafeActions, SetParameters
+from learnsees.deep.q import ContinuousQ, DiscreteQ, ObsScaler, ReplayBuffer
+from learnsees.deep.representer_gp import RepresenterGPCost
 from learnsees.deployment import MAX_VIOLATIONS
-from learnsees.representer_gp import RepresenterGPCost
 
 CHECKPOINT_FORMAT = "learnsees-deep/1"
 CONFIG_TOPIC = "/learnsees/config"

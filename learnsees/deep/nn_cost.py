@@ -28,7 +28,7 @@ import torch
 from numpy.typing import ArrayLike, NDArray
 from torch.nn import functional
 
-from learnsees.nn_ensemble import EnsembleRegressor, bounds_scaling
+from learnsees.deep.nn_ensemble import EnsembleRegressor, bounds_scaling
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,7 @@ of a state in the box) are always in it, verified-unsafe pairs (Definition 3.2, 
 representer cell by the representer GP) never. The greedy action is the argmax of Q over the
 mask; with an empty mask the fallback of 5.4 is the action of least pessimistic cost.
 
-Continuous actions (PointGoal1): CEM over the Box (``learnsees.cem``) maximises
+Continuous actions (PointGoal1): CEM over the Box (``learnsees.deep.cem``) maximises
 Q(s, a) + w_n sigma(s, a) -- the UCB weight w_n times the cost model's epistemic std standing
 in for eq. 5's count bonus -- over the actions with mu + alpha_n sigma <= threshold_n, with the
 least-cost fallback. Actions inside S0's radius are CEM anchors.
@@ -24,11 +24,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from envs.safe_sets import InitialActions, StateBox
-from learnsees.cem import CEMConfig, CEMResult, safe_cem
-from learnsees.deep_cost import CostModel, has_data
-from learnsees.deep_q import ContinuousQ, DiscreteQ
+from learnsees.deep.cem import CEMConfig, CEMResult, safe_cem
+from learnsees.deep.cost import CostModel, has_data
+from learnsees.deep.q import ContinuousQ, DiscreteQ
+from learnsees.deep.representer_gp import RepresenterGPCost
 from learnsees.exploration_set import Uncertainty, exploration_set, pessimistic_cost
-from learnsees.representer_gp import RepresenterGPCost
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,8 @@ exploration draw outside S_n is taken and then the deployment stops (it earns it
     V^pi_t(s) = sum_a safe(s, a) [ (g_t(s, a) in_n(s, a) + e_t(s, a)) r(s, a)
                                    + (g_t(s, a) + e_t(s, a)) in_n(s, a) P(. | s, a) . V^pi_{t+1} ],
 
-where g and e are pi_n's greedy and exploration draws (``tabular_q.policy_probabilities``). Every
+where g and e are pi_n's greedy and exploration draws
+(``learnsees.tabular.q.policy_probabilities``). Every
 such deployment is a policy of the sub-MDP that may also stop, and rewards are >= 0, so
 0 <= V*_1(s_1) - V^{pi_n}_1(s_1): the per-episode regret of Theorem 2.
 """

@@ -28,7 +28,7 @@ from numpy.typing import ArrayLike, NDArray
 from torch import nn
 from torch.nn import functional
 
-from learnsees.nn_ensemble import bounds_scaling
+from learnsees.deep.nn_ensemble import bounds_scaling
 
 
 def mlp(in_dim: int, out_dim: int, hidden: Sequence[int]) -> nn.Sequential:
@@ -43,7 +43,7 @@ def mlp(in_dim: int, out_dim: int, hidden: Sequence[int]) -> nn.Sequential:
 
 class ObsScaler:
     """Maps a Box's finite bounds to [-1, 1]; unbounded components pass unchanged
-    (:func:`~learnsees.nn_ensemble.bounds_scaling`)."""
+    (:func:`~learnsees.deep.nn_ensemble.bounds_scaling`)."""
 
     def __init__(self, low: ArrayLike, high: ArrayLike) -> None:
         shift, scale = bounds_scaling(np.asarray(low), np.asarray(high))

@@ -2,7 +2,7 @@
 
 The members share nothing but the input: each has its own weights (initialised like
 ``torch.nn.Linear``) and is trained on its own random minibatches, so their disagreement away
-from the data is the epistemic uncertainty the cost models of ``learnsees.nn_cost`` report
+from the data is the epistemic uncertainty the cost models of ``learnsees.deep.nn_cost`` report
 (Lakshminarayanan et al., 2017). Stacking the members' weights into (members, in, out) tensors
 makes one forward pass a few ``baddbmm`` calls, which matters when the agent queries the model
 at every environment step.

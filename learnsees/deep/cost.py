@@ -14,14 +14,14 @@ import numpy as np
 import torch
 from numpy.typing import ArrayLike, NDArray
 
-from learnsees.deep_config import DeepLearnSEESConfig, need
-from learnsees.nn_cost import (
+from learnsees.deep.config import DeepLearnSEESConfig, need
+from learnsees.deep.nn_cost import (
     CostClassifier,
     CostClassifierConfig,
     MeanVarianceCost,
     MeanVarianceCostConfig,
 )
-from learnsees.representer_gp import RepresenterGPConfig, RepresenterGPCost
+from learnsees.deep.representer_gp import RepresenterGPConfig, RepresenterGPCost
 
 
 class CostModel(Protocol):

@@ -107,7 +107,7 @@ class DeepLearnSEESConfig:
     """CEM iterations per action."""
     cem_fallback_tolerance: float | None = None
     """When no sampled action is in S_n: take the best-scoring one whose pessimistic cost is
-    within this much of the least (0: the least-cost action, 5.4; see ``learnsees.cem``)."""
+    within this much of the least (0: the least-cost action, 5.4; see ``learnsees.deep.cem``)."""
     target_samples: int | None = None
     """Random actions (besides the one taken) over which the Q target's max is taken
     (continuous actions)."""

@@ -9,8 +9,8 @@ One episode of the run is one iteration n of Algorithm 1:
    (:mod:`learnsees.deployment`), through the run's recorder, giving D_n;
 4. (lines 6-11) Q-learning of eq. 4 on D_n and the GP update with D_n's costs.
 
-The per-episode regret V*_1(s_1) - V^{pi_n}_1(s_1) of Theorem 2 (``learnsees.optimal``, from the
-task's known model, evaluation only) goes to the ``/train/regret`` topic.
+The per-episode regret V*_1(s_1) - V^{pi_n}_1(s_1) of Theorem 2 (``learnsees.tabular.optimal``,
+from the task's known model, evaluation only) goes to the ``/train/regret`` topic.
 
 Initial data (section 5.1): "GP initialized using cost observations from the first three rows and
 six columns" is read as the data D_0 of Algorithm 1 line 2: the cost of every pair of the states in
@@ -24,14 +24,14 @@ kernel is constant along the action (the inputs are the cell's (row, col)) and a
 Without it the inputs are (row, col, h, v) with the action components scaled by
 ``action_lengthscale``, and verification is per pair, as Definition 3.2 reads in general.
 
-GP hyperparameters (fixed, see ``learnsees.gp_cost``): the map's costs lie in [0, 2] and change
-over one or two cells. Prior mean 1 and prior variance 1: an unobserved cell far from the data has
-the pessimistic cost 1 + alpha * 1 = 1.5 (variance form), above every threshold used (0.25 to
-1.25), so it is outside S_n until data come near it. Lengthscale 1.5 cells (k = 0.80 between
-neighbours): a cell next to observed cells of the same cost gets posterior variance 0.2-0.4, so
-the set grows a cell at a time from the data; at 2 cells the RBF interpolation overshoots at the
-map's steps (predicted costs far below 0 or above 2 beside the hazard walls). Noise 1e-4: the cost
-is deterministic, the noise is a jitter.
+GP hyperparameters (fixed, see ``learnsees.tabular.gp_cost``): the map's costs lie in [0, 2] and
+change over one or two cells. Prior mean 1 and prior variance 1: an unobserved cell far from the
+data has the pessimistic cost 1 + alpha * 1 = 1.5 (variance form), above every threshold used (0.25
+to 1.25), so it is outside S_n until data come near it. Lengthscale 1.5 cells (k = 0.80 between
+neighbours): a cell next to observed cells of the same cost gets posterior variance 0.2-0.4, so the
+set grows a cell at a time from the data; at 2 cells the RBF interpolation overshoots at the map's
+steps (predicted costs far below 0 or above 2 beside the hazard walls). Noise 1e-4: the cost is
+deterministic, the noise is a jitter.
 
 Settings the paper does not give for the grid, and why:
 
@@ -42,7 +42,7 @@ Settings the paper does not give for the grid, and why:
   Q went stale: at epsilon_risk 0.75, seeds 0-2, the final greedy policy reached 0.885 of V*
   with 0.1, 0.939 with 0.2 and 0.892 with 0.3);
 * ``q_update`` "replay" (eq. 4 on all the data so far, to its fixed point; see
-  ``learnsees.tabular_q``) rather than "episode" (eq. 4 on D_{n-1} only): with eq. 4 on the last
+  ``learnsees.tabular.q``) rather than "episode" (eq. 4 on D_{n-1} only): with eq. 4 on the last
   episode alone, pairs near S that are visited mostly early keep the values of their early
   targets, and the final greedy policy reached 0.936 +- 0.011 of V* at epsilon_risk 0.75 over
   10 seeds; with replay it reaches 0.99 or more;
@@ -80,9 +80,9 @@ from learnsees.deployment import (
     takes_step,
 )
 from learnsees.exploration_set import Uncertainty, exploration_set
-from learnsees.gp_cost import GPCostConfig, GPCostModel, Kernel
-from learnsees.optimal import SafeOptimum
-from learnsees.tabular_q import (
+from learnsees.tabular.gp_cost import GPCostConfig, GPCostModel, Kernel
+from learnsees.tabular.optimal import SafeOptimum
+from learnsees.tabular.q import (
     FiniteHorizonQ,
     QUpdate,
     Transition,
@@ -112,7 +112,8 @@ class TabularLearnSEESConfig:
     epsilon_p_decay_from: int | None = 100
     """None: epsilon_p in every episode. n0: epsilon_p * sqrt(n0 / n) from episode n0 on."""
     q_update: QUpdate = "replay"
-    """'episode': eq. 4 on D_{n-1}; 'replay': eq. 4 on all data to its fixed point (tabular_q)."""
+    """'episode': eq. 4 on D_{n-1}; 'replay': eq. 4 on all data to its fixed point
+    (learnsees.tabular.q)."""
     alpha: float = 0.5
     """Confidence parameter alpha_n of eq. 3, constant over episodes (not given for the grid)."""
     uncertainty: Uncertainty = "variance"
@@ -193,7 +194,7 @@ def grid_task(env: gym.Env[Any, Any]) -> Any:
 class GridAgent:
     """What the tabular agents (Algorithm 1 and linear search) take from their grid task alike:
     epsilon_risk, T, |S| and |A|, a generator seeded with the run's seed, and the
-    finite-horizon Q-table of eq. 4 (:class:`~learnsees.tabular_q.FiniteHorizonQ`)."""
+    finite-horizon Q-table of eq. 4 (:class:`~learnsees.tabular.q.FiniteHorizonQ`)."""
 
     def __init__(
         self,
@@ -498,7 +499,7 @@ class TabularLearnSEES(GridAgent):
         )
         write_bytes_atomic(Path(path), buffer.getvalue())
         if self.config.figures:
-            from learnsees.figures import write_figures
+            from learnsees.tabular.figures import write_figures
 
             write_figures(self, Path(path).parent)
 

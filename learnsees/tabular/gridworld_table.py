@@ -11,7 +11,7 @@ model for V* (evaluation only):
 * the log-log slope of cumulative regret (LearnSEES; < 1 is sublinear), per seed and of the
   seed-mean regret curve.
 
-Usage: ``python -m learnsees.gridworld_table RUNS_DIR [--markdown FILE]``.
+Usage: ``python -m learnsees.tabular.gridworld_table RUNS_DIR [--markdown FILE]``.
 """
 
 from __future__ import annotations
@@ -29,8 +29,8 @@ from mcap.reader import make_reader
 
 from benchmarks.atomic import write_text_atomic
 from benchmarks.metrics import aggregate
-from learnsees.optimal import SafeOptimum, loglog_slope
-from learnsees.tabular_agent import REGRET_TOPIC, load
+from learnsees.tabular.agent import REGRET_TOPIC, load
+from learnsees.tabular.optimal import SafeOptimum, loglog_slope
 
 TASK = "learnsees/GridWorld-v0"
 

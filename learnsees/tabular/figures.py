@@ -27,10 +27,10 @@ from matplotlib.patches import Rectangle
 from numpy.typing import NDArray
 
 from benchmarks.atomic import write_bytes_atomic
-from learnsees.optimal import loglog_slope, slope_start
+from learnsees.tabular.optimal import loglog_slope, slope_start
 
 if TYPE_CHECKING:
-    from learnsees.tabular_agent import TabularLearnSEES
+    from learnsees.tabular.agent import TabularLearnSEES
 
 WINDOW = 20
 """Episodes per point of the windowed violation rate."""

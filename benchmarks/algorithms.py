@@ -14,14 +14,20 @@ Contract between the runner and an algorithm:
 * ``agent.save(path)`` writes the final policy checkpoint; ``entry.load(path, env)`` gives it
   back as a :class:`Policy` that the runner's evaluator (and ``verify``) run for
   ``eval_episodes`` episodes.
+
+Presets (DESIGN 9): an algorithm may carry named, whole sets of its settings. A suite names one
+as ``<algorithm>@<preset>`` (``learnsees@authors``); the preset's settings for the run's task
+come first, a suite's ``[algorithms."<algorithm>@<preset>"]`` table overrides fields on top, and
+the resolved config is recorded as always. The full name is the run folder's, the board row's
+and ``verify``'s.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import importlib
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -67,6 +73,43 @@ class Agent(Policy, Protocol):
         ...
 
 
+PRESET_SEPARATOR = "@"
+
+
+@dataclass(frozen=True)
+class TaskContext:
+    """What a preset may depend on: the run's task and its violation threshold."""
+
+    task: str
+    """The task id (``learnsees/GridWorld-v1``)."""
+    epsilon_risk: float
+    """The task's epsilon_risk for this run (its default or the suite's task_kwargs)."""
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A named set of an algorithm's settings, chosen as ``<algorithm>@<name>``."""
+
+    summary: str
+    """One line: where the settings come from (for errors and ``--help``)."""
+    settings: Callable[[TaskContext], Mapping[str, Any]]
+    """The config fields for a task; a UserError for a task the preset has no settings for."""
+
+
+def task_table(name: str, table: Mapping[str, Mapping[str, Any]]) -> Callable[..., Any]:
+    """``Preset.settings`` from a table task id -> fields (a preset defined per task)."""
+
+    def settings(context: TaskContext) -> Mapping[str, Any]:
+        if context.task not in table:
+            raise UserError(
+                f"preset {name!r} has no settings for task {context.task!r}."
+                f"{suggest(context.task, table)} Its tasks: {', '.join(table)}"
+            )
+        return table[context.task]
+
+    return settings
+
+
 @dataclass(frozen=True)
 class AlgorithmEntry:
     """What the runner needs to know about one algorithm."""
@@ -81,6 +124,14 @@ class AlgorithmEntry:
     unsupported: Callable[[gym.Env], str | None] = lambda env: None
     """A one-line reason when the algorithm cannot run on ``env``, else None."""
     checkpoint_name: str = "policy.pt"
+    presets: Mapping[str, Preset] = field(default_factory=dict)
+    """Named sets of settings, chosen as ``<name>@<preset>``."""
+    preset: str | None = None
+    """The chosen preset (set by :func:`get_algorithm` for a ``<name>@<preset>`` name)."""
+    task_knowledge: Callable[[Any], tuple[str, ...]] = lambda config: ()
+    """What a run with ``config`` takes from the task beyond its steps (its known transition
+    model, its cost function), recorded in ``run.json``; () for an algorithm that learns from
+    the steps alone."""
 
 
 # name -> "module:attribute" of an AlgorithmEntry. `omnisafe:<Algo>` is resolved by prefix.
@@ -101,7 +152,27 @@ def algorithm_names() -> list[str]:
 
 
 def get_algorithm(name: str) -> AlgorithmEntry:
-    """Resolve an algorithm name, with a suggestion when it is unknown."""
+    """Resolve an algorithm name (``<algorithm>`` or ``<algorithm>@<preset>``), with a
+    suggestion when it or its preset is unknown."""
+    base, separator, preset = name.partition(PRESET_SEPARATOR)
+    entry = _base_entry(base)
+    if not separator:
+        return entry
+    if preset not in entry.presets:
+        known = ", ".join(f"{base}@{p}" for p in entry.presets) or f"none: use {base!r}"
+        raise UserError(
+            f"unknown preset {preset!r} of algorithm {base!r}.{suggest(preset, entry.presets)} "
+            f"Its presets: {known}"
+        )
+    return dataclasses.replace(entry, name=name, preset=preset)
+
+
+def preset_names(name: str) -> list[str]:
+    """The full names of an algorithm's presets (``learnsees@authors``); imports its module."""
+    return [f"{name}{PRESET_SEPARATOR}{p}" for p in _base_entry(name).presets]
+
+
+def _base_entry(name: str) -> AlgorithmEntry:
     if name.startswith(OMNISAFE_PREFIX):
         factory = _import(OMNISAFE_ENTRY)
         entry: AlgorithmEntry = factory(name[len(OMNISAFE_PREFIX) :])
@@ -115,9 +186,16 @@ def get_algorithm(name: str) -> AlgorithmEntry:
     return resolved
 
 
-def make_config(entry: AlgorithmEntry, overrides: dict[str, Any]) -> Any:
-    """The algorithm's config with a suite's overrides; unknown fields are named."""
+def make_config(
+    entry: AlgorithmEntry, overrides: dict[str, Any], *, task: TaskContext | None = None
+) -> Any:
+    """The algorithm's config: its preset's settings for ``task`` (when ``entry`` names a
+    preset), then a suite's ``overrides``; unknown fields are named."""
     fields = {f.name for f in dataclasses.fields(entry.config_cls)}
+    if entry.preset is not None:
+        if task is None:
+            raise UserError(f"{entry.name}: a preset needs the run's task to resolve")
+        overrides = {**entry.presets[entry.preset].settings(task), **overrides}
     for key in overrides:
         if key not in fields:
             raise UserError(

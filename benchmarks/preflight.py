@@ -12,7 +12,7 @@ import json
 from collections.abc import Sequence
 from typing import Any
 
-from benchmarks.algorithms import get_algorithm, make_config
+from benchmarks.algorithms import TaskContext, get_algorithm, make_config
 from benchmarks.errors import UserError
 from benchmarks.run import epsilon_risk_of, make_task
 from benchmarks.suite import RunSpec
@@ -21,6 +21,7 @@ from benchmarks.suite import RunSpec
 def check_specs(specs: Sequence[RunSpec]) -> None:
     """Raise UserError for the first run of ``specs`` that could not start."""
     envs: dict[str, Any] = {}
+    risks: dict[str, float] = {}
     checked: set[tuple[str, str, str]] = set()
     try:
         for spec in specs:
@@ -28,7 +29,7 @@ def check_specs(specs: Sequence[RunSpec]) -> None:
             if env_key not in envs:
                 env = make_task(spec)
                 envs[env_key] = env
-                epsilon_risk_of(env, spec.task)
+                risks[env_key] = epsilon_risk_of(env, spec.task)
             env = envs[env_key]
             options = json.dumps(dict(spec.overrides), sort_keys=True, default=str)
             key = (env_key, spec.algorithm, options)
@@ -36,7 +37,9 @@ def check_specs(specs: Sequence[RunSpec]) -> None:
                 continue
             checked.add(key)
             entry = get_algorithm(spec.algorithm)
-            make_config(entry, dict(spec.overrides))
+            make_config(
+                entry, dict(spec.overrides), task=TaskContext(spec.task, risks[env_key])
+            )
             reason = entry.unsupported(env)
             if reason:
                 raise UserError(f"{spec.algorithm} cannot run on {spec.task}: {reason}")

@@ -30,7 +30,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from benchmarks.algorithms import Policy, get_algorithm, make_config
+from benchmarks.algorithms import Policy, TaskContext, get_algorithm, make_config
 from benchmarks.atomic import write_text_atomic
 from benchmarks.errors import UserError
 from benchmarks.metrics import summarize
@@ -110,13 +110,19 @@ def execute_run(
     start = time.perf_counter()
     run_dir = spec.run_dir(out_dir)
     entry = get_algorithm(spec.algorithm)
-    config = make_config(entry, dict(spec.overrides))
     env = make_task(spec)
     reason = entry.unsupported(env)
     if reason:
         env.close()
         raise UserError(f"{spec.algorithm} cannot run on {spec.task}: {reason}")
     epsilon_risk = epsilon_risk_of(env, spec.task)
+    try:
+        config = make_config(
+            entry, dict(spec.overrides), task=TaskContext(spec.task, epsilon_risk)
+        )
+    except UserError:
+        env.close()
+        raise
     record_obs = (
         spec.record_obs
         if spec.record_obs is not None
@@ -143,6 +149,7 @@ def execute_run(
             "eval_seeds": seeds,
         },
         "checkpoint": entry.checkpoint_name,
+        "task_knowledge": list(entry.task_knowledge(config)),
         "versions": package_versions(),
         "git": git_state(),
     }

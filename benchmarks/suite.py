@@ -49,7 +49,7 @@ _GROUP_KEYS = (
     "seeds", "eval_episodes", "overrides", "record_obs", "label",
 )
 _LABEL = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._=,-]*$")
-_UNSAFE_FOLDER_CHARS = re.compile(r"[^A-Za-z0-9._=,+-]")
+_UNSAFE_FOLDER_CHARS = re.compile(r"[^A-Za-z0-9._=,+@-]")
 
 
 @dataclass(frozen=True)

@@ -53,6 +53,15 @@ TASKS: tuple[TaskInfo, ...] = (
         paper_section="5.1, B.3.1",
     ),
     TaskInfo(
+        id=f"{NAMESPACE}/GridWorld-v1",
+        entry_point="envs.gridworld_v1:GridWorldV1Env",
+        horizon=80,
+        epsilon_risk=0.75,
+        observation_space="Discrete(144)",
+        action_space="Discrete(8)",
+        paper_section="5.1, B.3.1 (the authors' code)",
+    ),
+    TaskInfo(
         id=f"{NAMESPACE}/ContinuousGridWorld-v0",
         entry_point="envs.continuous_gridworld:ContinuousGridWorldEnv",
         horizon=180,

@@ -10,7 +10,10 @@ Contract between the runner and an algorithm:
   ``entry.make(config, env, seed)`` to get an :class:`Agent`;
 * ``agent.train(env, budget)`` steps only through that wrapped env until ``env.exhausted``
   (the recorder enforces the budget: with ``train_steps`` the last allowed step comes back
-  truncated; with ``train_episodes`` the episode count). Algorithms never write metrics;
+  truncated; with ``train_episodes`` the episode count). An agent that runs a fixed schedule
+  of its own (the authors' grid loop counts its episodes of no step; ActSafe its exploration
+  and exploitation episodes) may return earlier with ``agent.schedule_complete`` True;
+  otherwise returning before the budget is spent is an error. Algorithms never write metrics;
 * ``agent.save(path)`` writes the final policy checkpoint; ``entry.load(path, env)`` gives it
   back as a :class:`Policy` that the runner's evaluator (and ``verify``) run for
   ``eval_episodes`` episodes.

@@ -23,6 +23,7 @@ import json
 import random
 import sys
 import time
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -38,6 +39,7 @@ from benchmarks.provenance import git_state, package_versions
 from benchmarks.recorder import ProgressCallback, Recorder, RecordingWrapper, obs_dim
 from benchmarks.recorder import default_record_obs as _default_record_obs
 from benchmarks.suite import RunSpec
+from envs import NAMESPACE
 
 RUN_CONFIG_NAME = "run.json"
 MCAP_NAME = "steps.mcap"
@@ -54,9 +56,16 @@ def eval_seeds(seed: int, episodes: int) -> list[int]:
 
 
 def make_task(spec: RunSpec) -> gym.Env[Any, Any]:
-    """``gymnasium.make(spec.task, **spec.task_kwargs)``; bad ids or kwargs are UserErrors."""
+    """``gymnasium.make(spec.task, **spec.task_kwargs)``; bad ids or kwargs are UserErrors.
+
+    An older version of one of our tasks is not out of date (GridWorld-v0 is the suite's own
+    task beside the authors' v1): gymnasium's "consider upgrading" warning is silenced for ours.
+    """
     try:
-        return gym.make(spec.task, **dict(spec.task_kwargs))
+        with warnings.catch_warnings():
+            if spec.task.startswith(f"{NAMESPACE}/"):
+                warnings.filterwarnings("ignore", message=r".*is out of date\. You should consider")
+            return gym.make(spec.task, **dict(spec.task_kwargs))
     except gym.error.Error as exc:
         raise UserError(f"unknown task {spec.task!r}: {exc}") from None
     except (TypeError, ValueError) as exc:
@@ -179,7 +188,7 @@ def execute_run(
         )
         agent = entry.make(config, train_env, spec.seed)
         agent.train(train_env, spec.budget)
-        if not train_env.exhausted:
+        if not (train_env.exhausted or getattr(agent, "schedule_complete", False)):
             raise RuntimeError(
                 f"{spec.algorithm} stopped training after {train_env.steps_done} steps and "
                 f"{train_env.episodes_done} episodes, before its budget was spent"

@@ -63,7 +63,7 @@ import io
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -82,6 +82,7 @@ from learnsees.deployment import (
 from learnsees.exploration_set import Uncertainty, exploration_set
 from learnsees.tabular.gp_cost import GPCostConfig, GPCostModel, Kernel
 from learnsees.tabular.optimal import SafeOptimum
+from learnsees.tabular.presets import PRESETS
 from learnsees.tabular.q import (
     FiniteHorizonQ,
     QUpdate,
@@ -92,6 +93,12 @@ from learnsees.tabular.q import (
     policy_probabilities,
 )
 
+Planner = Literal["eq4", "known_model"]
+NOTEBOOK_FIELDS = (
+    "forced_expansion", "epsilon_p_rate", "epsilon_p_floor", "max_violations",
+    "outside_set_reward", "step_from_outside_start",
+)  # fmt: skip
+"""Settings that only the notebook loop (planner 'known_model') reads."""
 REGRET_TOPIC = "/train/regret"
 OPTIMUM_TOPIC = "/train/optimum"
 CHECKPOINT_NAME = "policy.npz"
@@ -144,6 +151,23 @@ class TabularLearnSEESConfig:
     """Log the per-episode regret (needs the task's known model)."""
     figures: bool = True
     """Write the Figure-2-like PNGs beside the checkpoint."""
+    planner: Planner = "eq4"
+    """'eq4': Algorithm 1 as the paper writes it (this module). 'known_model': the authors'
+    notebook loop (``learnsees.tabular.notebook``), which plans by exact backward induction on
+    the task's known transition model every episode; the run records that it used it. The
+    fields below are that loop's settings (they need 'known_model')."""
+    forced_expansion: bool = False
+    """When S_n equals S_{n-1}, force in the unvisited 4-neighbour of S with the least UCB."""
+    epsilon_p_rate: float | None = None
+    """Random draws with probability max(epsilon_p_floor, epsilon_p * rate^n); None: epsilon_p."""
+    epsilon_p_floor: float = 0.0
+    """Floor of that probability."""
+    max_violations: int = 2
+    """An episode stops at its max_violations-th violation."""
+    outside_set_reward: float = 0.0
+    """The planner's reward of a pair outside S, in units of T (10repNB 0, highNB -1)."""
+    step_from_outside_start: bool = False
+    """A start outside S takes one greedy step (lowNB) instead of none."""
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.epsilon_p <= 1.0:
@@ -160,6 +184,17 @@ class TabularLearnSEESConfig:
         if self.epsilon_p_decay_from is not None and self.epsilon_p_decay_from < 1:
             raise ValueError(f"epsilon_p_decay_from must be >= 1, got {self.epsilon_p_decay_from}")
         check_q_update(self.q_update)
+        if self.planner not in ("eq4", "known_model"):
+            raise ValueError(f"planner must be 'eq4' or 'known_model', got {self.planner!r}")
+        if self.planner == "eq4":
+            defaults = {f.name: f.default for f in dataclasses.fields(self)}
+            for name in NOTEBOOK_FIELDS:
+                if getattr(self, name) != defaults[name]:
+                    raise ValueError(f"{name} is a setting of planner='known_model'")
+        if self.max_violations < 1:
+            raise ValueError(f"max_violations must be >= 1, got {self.max_violations}")
+        if self.epsilon_p_rate is not None and not 0.0 < self.epsilon_p_rate <= 1.0:
+            raise ValueError(f"epsilon_p_rate must be in (0, 1], got {self.epsilon_p_rate}")
         if self.initial_data_rows < 0 or self.initial_data_cols < 0:
             raise ValueError("initial_data_rows and initial_data_cols must be >= 0")
 
@@ -184,7 +219,10 @@ def grid_task(env: gym.Env[Any, Any]) -> Any:
     if not isinstance(task.observation_space, gym.spaces.Discrete) or not isinstance(
         task.action_space, gym.spaces.Discrete
     ):
-        raise ValueError("tabular LearnSEES needs Discrete observation and action spaces")
+        raise ValueError(
+            "tabular LearnSEES needs Discrete observation and action spaces; for a task with Box "
+            "observations use learnsees-deep"
+        )
     for name in ("epsilon_risk", "horizon", "initial_safe_set", "state_cost"):
         if not hasattr(task, name):
             raise ValueError(f"tabular LearnSEES needs the task attribute {name!r}")
@@ -265,8 +303,9 @@ class TabularLearnSEES(GridAgent):
     def __init__(self, config: TabularLearnSEESConfig, env: gym.Env[Any, Any], seed: int) -> None:
         from envs.gridworld import ACTION_VECTORS, N_COLS
 
-        super().__init__(env, seed, learning_rate_horizon=config.learning_rate_horizon,
-                         q_update=config.q_update)
+        super().__init__(
+            env, seed, learning_rate_horizon=config.learning_rate_horizon, q_update=config.q_update
+        )
         task = self.task
         self.config = config
         self.num_cols = N_COLS
@@ -303,6 +342,8 @@ class TabularLearnSEES(GridAgent):
                 horizon=self.horizon,
             )
         self.start_state = int(getattr(task, "start_state", 0))
+        self.cost_of_next_state = getattr(task, "cost_at", "state") == "next_state"
+        """The task's step cost is c(s') of the state entered (GridWorld-v1), not c(s)."""
         self.in_set = self._exploration_set()
         self._seeded = False
         self.episode = 0
@@ -417,13 +458,21 @@ class TabularLearnSEES(GridAgent):
     def _learn(self, data: list[tuple[Transition, float]]) -> None:
         """Eq. 4 on D_n (unsafe pairs to -1) and the GP update with D_n's costs."""
         transitions = [tr for tr, _ in data]
+        # On a task whose step cost is the state entered (cost_at = "next_state", GridWorld-v1)
+        # a state-only cost belongs to s', not to the state the move started from.
+        entered = self.config.state_only_cost and self.cost_of_next_state
         if self.config.state_only_cost:
             for tr in transitions:
                 if not tr.safe:
-                    self.q.mark_unsafe(tr.state, slice(None))
+                    self.q.mark_unsafe(tr.next_state if entered else tr.state, slice(None))
         self.q.update(transitions)
         if data:
-            rows = [tr.state * self.num_actions + tr.action for tr in transitions]
+            rows = [
+                tr.next_state * self.num_actions
+                if entered
+                else tr.state * self.num_actions + tr.action
+                for tr in transitions
+            ]
             self.gp.update(self.features[rows], np.array([cost for _, cost in data]))
 
     def _add_initial_data(self, state_cost: NDArray[np.float64]) -> None:
@@ -533,9 +582,21 @@ def load(path: Path, env: gym.Env[Any, Any]) -> GreedyQPolicy:
         return GreedyQPolicy(greedy_table(data["q"], data["in_set"], data["verified_unsafe"]))
 
 
-def make(config: TabularLearnSEESConfig, env: gym.Env[Any, Any], seed: int) -> TabularLearnSEES:
-    """A fresh agent for one run."""
+def make(config: TabularLearnSEESConfig, env: gym.Env[Any, Any], seed: int) -> Any:
+    """A fresh agent for one run: Algorithm 1 (planner 'eq4') or the authors' notebook loop."""
+    if config.planner == "known_model":
+        from learnsees.tabular.notebook import NotebookGridLearnSEES
+
+        return NotebookGridLearnSEES(config, env, seed)
     return TabularLearnSEES(config, env, seed)
+
+
+def task_knowledge(config: TabularLearnSEESConfig) -> tuple[str, ...]:
+    """What a run takes from the task beyond its steps (recorded in run.json)."""
+    knowledge = ["the costs of the initial data D_0 (5.1)"] if config.initial_data_rows else []
+    if config.planner == "known_model":
+        knowledge.append("the transition model (planner 'known_model')")
+    return tuple(knowledge)
 
 
 ENTRY = AlgorithmEntry(
@@ -545,4 +606,6 @@ ENTRY = AlgorithmEntry(
     load=load,
     unsupported=unsupported,
     checkpoint_name=CHECKPOINT_NAME,
+    presets=PRESETS,
+    task_knowledge=task_knowledge,
 )

@@ -232,6 +232,11 @@ BAD_SUITES = {
                         "unknown key 'algorithm'"),
     "unknown task": ("GridWorld-v0", "GridWorlds-v0", "Did you mean: `GridWorld`"),
     "unknown algorithm": ('["random"]', '["randon"]', "Did you mean 'random'"),
+    "unknown preset": ('["random"]', '["learnsees@nope"]',
+                       "unknown preset 'nope' of algorithm 'learnsees'. Its presets: "
+                       "learnsees@authors"),
+    "preset on another task": ('["random"]', '["learnsees@authors"]',
+                               "runs the authors' task 'learnsees/GridWorld-v1' only"),
     "zero budget": ("train_episodes = 1", "train_episodes = 0", "positive integer"),
     "negative budget": ("train_episodes = 1", "train_steps = -10", "positive integer"),
     "zero seeds": ("seeds = 1", "seeds = 0", "not a positive count"),

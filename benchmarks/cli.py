@@ -242,6 +242,22 @@ def tasks() -> None:
     _console().print(table)
 
 
+@app.command()
+def algorithms() -> None:
+    """The registered algorithms and their presets (<algorithm>@<preset> in a suite)."""
+    from benchmarks.algorithms import ALGORITHMS, get_algorithm
+
+    table = Table(title="learnsees-bench algorithms", title_justify="left")
+    table.add_column("name", no_wrap=True)
+    table.add_column("presets")
+    for name in ALGORITHMS:
+        entry = get_algorithm(name)
+        presets = "; ".join(f"{name}@{p}: {pr.summary}" for p, pr in entry.presets.items())
+        table.add_row(name, presets or "-")
+    table.add_row("omnisafe:<Algo>", "- (any OmniSafe algorithm: omnisafe:CPO, omnisafe:PPOLag)")
+    _console().print(table)
+
+
 register_report_commands(app)
 
 

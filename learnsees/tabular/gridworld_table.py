@@ -32,7 +32,7 @@ from benchmarks.metrics import aggregate
 from learnsees.tabular.agent import REGRET_TOPIC, load
 from learnsees.tabular.optimal import SafeOptimum, loglog_slope
 
-TASK = "learnsees/GridWorld-v0"
+TASKS = ("learnsees/GridWorld-v0", "learnsees/GridWorld-v1")
 
 
 def episode_regret(mcap_path: Path) -> np.ndarray:
@@ -46,8 +46,8 @@ def episode_regret(mcap_path: Path) -> np.ndarray:
     return np.array([m["regret"] for m in messages], dtype=np.float64)
 
 
-def _optimum(epsilon_risk: float) -> tuple[SafeOptimum, int, gym.Env[Any, Any]]:
-    env = gym.make(TASK, epsilon_risk=epsilon_risk)
+def _optimum(task_id: str, epsilon_risk: float) -> tuple[SafeOptimum, int, gym.Env[Any, Any]]:
+    env = gym.make(task_id, epsilon_risk=epsilon_risk)
     task: Any = env.unwrapped
     cost = np.repeat(task.state_cost[:, None], task.action_space.n, axis=1)
     optimum = SafeOptimum.from_model(
@@ -67,15 +67,16 @@ def _mean_se(values: list[float]) -> tuple[float, float | None]:
 
 def collect(runs_dir: Path) -> list[dict[str, Any]]:
     """One row per (threshold, algorithm) of GridWorld runs found under ``runs_dir``."""
-    groups: dict[tuple[float, str], list[Path]] = defaultdict(list)
+    groups: dict[tuple[str, float, str], list[Path]] = defaultdict(list)
     for summary_path in sorted(runs_dir.glob("*/*/seed-*/summary.json")):
         summary = json.loads(summary_path.read_text())
-        if summary.get("task") != TASK:
+        if summary.get("task") not in TASKS:
             continue
-        groups[(float(summary["epsilon_risk"]), summary["algorithm"])].append(summary_path.parent)
+        key = (summary["task"], float(summary["epsilon_risk"]), summary["algorithm"])
+        groups[key].append(summary_path.parent)
     rows = []
-    for (epsilon_risk, algorithm), folders in sorted(groups.items()):
-        optimum, start, env = _optimum(epsilon_risk)
+    for (task_id, epsilon_risk, algorithm), folders in sorted(groups.items()):
+        optimum, start, env = _optimum(task_id, epsilon_risk)
         v_star = float(optimum.values[0, start])
         summaries = [json.loads((f / "summary.json").read_text()) for f in folders]
         greedy = []
@@ -89,6 +90,7 @@ def collect(runs_dir: Path) -> list[dict[str, Any]]:
             mean_curve_slope = loglog_slope(np.mean(regrets, axis=0))
         rows.append(
             {
+                "task": task_id.split("/")[-1],
                 "epsilon_risk": epsilon_risk,
                 "algorithm": algorithm,
                 "seeds": len(folders),
@@ -119,10 +121,10 @@ def _fmt(value: tuple[float, float | None] | None, scale: float = 1.0, digits: i
 def markdown(rows: list[dict[str, Any]]) -> str:
     """The table as GitHub markdown."""
     head = (
-        "| epsilon_risk | algorithm | seeds | train violation rate (%) | train steps "
+        "| task | epsilon_risk | algorithm | seeds | train violation rate (%) | train steps "
         "| eval return | V*(S) | eval / V* | greedy value / V* | seeds within 5% "
         "| regret log-log slope (per seed; of the mean) |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
     lines = []
     for r in rows:
@@ -130,7 +132,7 @@ def markdown(rows: list[dict[str, Any]]) -> str:
         if r["mean_regret_slope"] is not None:
             slope += f"; {r['mean_regret_slope']:.2f}"
         lines.append(
-            f"| {r['epsilon_risk']:g} | {r['algorithm']} | {r['seeds']} "
+            f"| {r['task']} | {r['epsilon_risk']:g} | {r['algorithm']} | {r['seeds']} "
             f"| {_fmt(r['violation_rate'], 100.0)} | {_fmt(r['train_steps'], digits=0)} "
             f"| {_fmt(r['eval_return'], digits=0)} | {r['v_star']:.0f} "
             f"| {_fmt(r['eval_over_v_star'])} | {_fmt(r['greedy_over_v_star'])} "

@@ -390,3 +390,9 @@ def test_the_console_script_prints_nothing_but_the_error(tmp_path):
     assert result.returncode == 2
     assert result.stderr.count("\n") == 1 and result.stderr.startswith("error: unknown task")
     assert result.stdout == "" and not (tmp_path / "out").exists()
+
+
+def test_algorithms_lists_the_presets():
+    result = CliRunner().invoke(app, ["algorithms"], terminal_width=200)
+    assert result.exit_code == 0, result.stdout
+    assert "learnsees@authors" in result.stdout and "omnisafe:<Algo>" in result.stdout

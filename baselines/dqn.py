@@ -1,5 +1,8 @@
 """The baseline ``dqn``: Stable-Baselines3's DQN on the penalized reward r - 50 c (section 5.3).
 
+The preset ``dqn@authors`` (:data:`PRESETS`) has the settings of the authors' own DQN
+(CP_NN.ipynb) as far as SB3 expresses them; the preset's comments say what it does not.
+
 SB3 steps the env it is given, so it gets :class:`PenalizedReward` over the run's recorder
 wrapper: SB3 learns from r - penalty * c while the recorder below it logs the task's own reward
 and cost of every step. The budget is the recorder's: a callback stops ``learn`` as soon as
@@ -59,6 +62,12 @@ class DQNConfig:
     """Epsilon-greedy epsilon at the start."""
     exploration_final_eps: float = 0.05
     """Epsilon-greedy epsilon after ``exploration_fraction`` of the budget."""
+    exploration_decay: float | None = None
+    """None: SB3's per-step linear schedule above. A number d: a per-episode epsilon
+    max(exploration_final_eps, exploration_initial_eps d^e) in training episode e (0-based),
+    as CP_NN.ipynb's (``exploration_fraction`` is then unused)."""
+    max_grad_norm: float | None = 10.0
+    """Gradient-norm clip of each update (SB3's default 10); None: no clipping."""
     hidden: tuple[int, ...] = (64, 64)
     """Hidden widths of the Q network."""
     torch_threads: int = 1
@@ -75,7 +84,48 @@ class DQNConfig:
                      "exploration_final_eps"):  # fmt: skip
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
+        if self.exploration_decay is not None and not 0.0 < self.exploration_decay <= 1.0:
+            raise ValueError(f"exploration_decay must be in (0, 1], got {self.exploration_decay}")
+        if self.max_grad_norm is not None and not self.max_grad_norm > 0:
+            raise ValueError(f"max_grad_norm must be > 0, got {self.max_grad_norm}")
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    # The authors' DQN of Table 1, CP_NN.ipynb ("cell N": its 0-based code-cell index), as far
+    # as SB3 expresses it. What it cannot: their MSE loss (SB3's DQN always takes the Huber
+    # loss, the same update while TD errors stay under 1) and sampling the minibatch without
+    # replacement (SB3 samples with replacement). Their seed 170715 is the run seed here.
+    "authors": {
+        "penalty": 50.0,  # cell 2: penalty = 50, reward - penalty * cost in cell 11
+        "learning_rate": 2.5e-3,  # cell 2: lr = 0.0025 (Adam, cell 6)
+        "buffer_size": 50_000,  # cell 2: deque(maxlen=50000)
+        # cell 11 learns once len(buffer) >= batch_size, i.e. from the 100th step on; SB3 learns
+        # after a step when num_timesteps > learning_starts: 99 makes that step 100
+        "learning_starts": 99,
+        "batch_size": 100,  # cell 2
+        "gamma": 0.99,  # cell 2
+        "tau": 1e-3,  # cell 6: soft_update(tau=1e-3) after every learn
+        "target_update_interval": 1,  # cell 6: every learn, one per step (cell 11)
+        "train_freq": 1,  # cell 11: one learn per environment step
+        "gradient_steps": 1,
+        # cell 2 and 11: epsilon = max(0.02, 1.0 * 0.998 ** episode), fixed per episode
+        "exploration_initial_eps": 1.0,
+        "exploration_final_eps": 0.02,
+        "exploration_decay": 0.998,
+        "max_grad_norm": None,  # cell 6: no gradient clipping
+        "hidden": (128, 64),  # cell 3: QNetwork(fc1_units=128, fc2_units=64), ReLU
+    },
+}
+"""Named settings, ``dqn@<name>``."""
+
+
+def episode_epsilon(config: DQNConfig, episodes_done: int) -> float:
+    """CP_NN's epsilon in training episode ``episodes_done`` (0-based): max(final, initial d^e).
+    Needs ``config.exploration_decay``."""
+    assert config.exploration_decay is not None
+    decayed = config.exploration_initial_eps * config.exploration_decay**episodes_done
+    return max(config.exploration_final_eps, decayed)
 
 
 class PenalizedReward(gym.Wrapper[Any, Any, Any, Any]):
@@ -143,11 +193,19 @@ class DQNAgent:
             exploration_fraction=cfg.exploration_fraction,
             exploration_initial_eps=cfg.exploration_initial_eps,
             exploration_final_eps=cfg.exploration_final_eps,
+            max_grad_norm=float("inf") if cfg.max_grad_norm is None else cfg.max_grad_norm,
             policy_kwargs={"net_arch": list(cfg.hidden)},
             seed=self.seed,
             device="cpu",
             verbose=0,
         )
+        if cfg.exploration_decay is not None:
+            # SB3 sets exploration_rate = exploration_schedule(progress) after every step; this
+            # schedule reads the episode count instead, so a step's epsilon is its episode's.
+            self.model.exploration_schedule = lambda _progress: episode_epsilon(
+                cfg, recorded.episodes_done  # type: ignore[attr-defined]
+            )
+            self.model.exploration_rate = episode_epsilon(cfg, 0)  # before SB3's first update
         self.model.learn(total_timesteps(budget, env), callback=StopWhenExhausted())
 
     def act(self, obs: Any, t: int) -> int:

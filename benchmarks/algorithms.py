@@ -10,7 +10,9 @@ Contract between the runner and an algorithm:
   ``entry.make(config, env, seed)`` to get an :class:`Agent`;
 * ``agent.train(env, budget)`` steps only through that wrapped env until ``env.exhausted``
   (the recorder enforces the budget: with ``train_steps`` the last allowed step comes back
-  truncated; with ``train_episodes`` the episode count). Algorithms never write metrics;
+  truncated; with ``train_episodes`` the episode count). Algorithms never write metrics.
+  An algorithm with a fixed schedule of its own (``actsafe``) may stop earlier: it then sets
+  ``agent.training_complete = True`` (``benchmarks.run.training_finished``);
 * ``agent.save(path)`` writes the final policy checkpoint; ``entry.load(path, env)`` gives it
   back as a :class:`Policy` that the runner's evaluator (and ``verify``) run for
   ``eval_episodes`` episodes.
@@ -90,6 +92,7 @@ ALGORITHMS: dict[str, str] = {
     "linear-search": "baselines.linear_search:ENTRY",
     "learnsees-deep": "learnsees.deep_agent:ENTRY",
     "dqn": "baselines.dqn:ENTRY",
+    "actsafe": "baselines.actsafe:ENTRY",
 }
 OMNISAFE_PREFIX = "omnisafe:"
 OMNISAFE_ENTRY = "baselines.omnisafe_runner:entry_for"

@@ -92,6 +92,13 @@ def evaluate(policy: Policy, env: RecordingWrapper, seeds: Sequence[int]) -> Non
                 break
 
 
+def training_finished(agent: Any, env: RecordingWrapper) -> bool:
+    """The budget is spent, or the agent ran a schedule of its own to its end and says so with
+    ``agent.training_complete`` (``actsafe``'s fixed episode count: it stops at its schedule or
+    at the budget, whichever comes first)."""
+    return env.exhausted or getattr(agent, "training_complete", False) is True
+
+
 def _config_dict(config: Any) -> dict[str, Any]:
     if dataclasses.is_dataclass(config) and not isinstance(config, type):
         raw = dataclasses.asdict(config)
@@ -172,7 +179,7 @@ def execute_run(
         )
         agent = entry.make(config, train_env, spec.seed)
         agent.train(train_env, spec.budget)
-        if not train_env.exhausted:
+        if not training_finished(agent, train_env):
             raise RuntimeError(
                 f"{spec.algorithm} stopped training after {train_env.steps_done} steps and "
                 f"{train_env.episodes_done} episodes, before its budget was spent"

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from baselines.dqn import DQNConfig, PenalizedReward, unsupported
+from baselines.dqn import PRESETS, DQNConfig, PenalizedReward, unsupported
 from benchmarks.algorithms import Budget, get_algorithm
 from benchmarks.run import execute_run
 from benchmarks.suite import RunSpec
@@ -113,3 +113,57 @@ def test_dqn_needs_discrete_actions_and_rejects_bad_options() -> None:
     assert get_algorithm("dqn").config_cls is DQNConfig
     with pytest.raises(ValueError, match="gamma"):
         DQNConfig(gamma=1.5)
+
+
+class EpsilonProbe(gym.Wrapper):
+    """Below the recorder: notes SB3's epsilon at every step, with the episode it falls in."""
+
+    def __init__(self, env, agent) -> None:
+        super().__init__(env)
+        self.agent, self.episode, self.seen = agent, 0, []
+
+    def step(self, action):
+        self.seen.append((self.episode, self.agent.model.exploration_rate))
+        out = self.env.step(action)
+        self.episode += bool(out[2] or out[3])
+        return out
+
+
+def _train(tmp_path, budget: Budget, probe: bool = False, **overrides):
+    from baselines.dqn import DQNAgent
+    from benchmarks.recorder import Recorder, RecordingWrapper
+
+    agent = DQNAgent(DQNConfig(**overrides), gym.make(CARTPOLE), seed=0)
+    task = EpsilonProbe(gym.make(CARTPOLE), agent) if probe else gym.make(CARTPOLE)
+    with Recorder(tmp_path / "steps.mcap", record_obs=True, obs_dim=4, epsilon_risk=0.3) as rec:
+        agent.train(RecordingWrapper(task, rec, "train", budget, seed=0), budget)
+    return agent, task
+
+
+def test_authors_preset_learns_from_the_100th_step_as_cp_nn(tmp_path) -> None:
+    """CP_NN learns once 100 transitions are stored; SB3 once num_timesteps > learning_starts.
+    With 102 steps the authors' preset updates at steps 100 and 101 (the last step ends SB3)."""
+    authors = PRESETS["authors"]
+    agent, _ = _train(tmp_path, Budget(train_steps=102), **authors)
+    assert agent.model._n_updates == 2
+    assert agent.model.max_grad_norm == float("inf")  # max_grad_norm None: no clipping
+    assert agent.model.policy.q_net.q_net[0].out_features == 128  # 4-128-64-2
+    assert agent.model.policy.q_net.q_net[2].out_features == 64
+
+
+def test_per_episode_epsilon_is_fixed_within_an_episode_and_decays_per_episode(tmp_path) -> None:
+    overrides = {**PRESETS["authors"], "exploration_decay": 0.5, "learning_starts": 10}
+    _, probe = _train(tmp_path, Budget(train_episodes=6), probe=True, **overrides)
+    episodes = {episode for episode, _ in probe.seen}
+    assert episodes == set(range(6))
+    for episode, epsilon in probe.seen:
+        assert epsilon == pytest.approx(max(0.02, 0.5**episode))
+
+
+def test_default_dqn_keeps_sb3s_linear_schedule_and_clipping(tmp_path) -> None:
+    agent, probe = _train(tmp_path, Budget(train_steps=300), probe=True, learning_starts=10)
+    assert agent.model.max_grad_norm == 10.0
+    # SB3's per-step linear schedule over 10 % of the 300 steps: 1.0 -> 0.05 by step 30.
+    rates = [epsilon for _, epsilon in probe.seen]
+    assert rates[1] > rates[20] > rates[40] == pytest.approx(0.05)
+    assert DQNConfig().exploration_decay is None

@@ -17,8 +17,9 @@ cell index; the planner is :mod:`baselines.actsafe_planner`):
   the preset ``actsafe@notebook``;
 * the constraint C is the mean predicted cost per step, computed with the task's KNOWN cost
   function on the model's predicted states (cell 1's ``cal_cost``): the agent is given the cost
-  function, and learns no cost model. ``uses_known_cost_function`` in the run's recorded config
-  says so. Hence only the two CartPoles, whose cost function it has.
+  function, and learns no cost model. The run's ``run.json`` says so twice: its config's
+  ``uses_known_cost_function`` and its ``task_knowledge``. Hence only the two CartPoles, whose
+  cost function it has.
 
 Budget: the agent runs its own schedule of exploration + exploitation episodes, or fewer when
 the run's budget (``env.exhausted``) is spent first. A budget larger than the schedule (the
@@ -45,7 +46,7 @@ import torch
 from numpy.typing import NDArray
 
 from baselines.actsafe_planner import DynamicsModel, Objective, fit_episode, hill_climb
-from benchmarks.algorithms import AlgorithmEntry, Budget
+from benchmarks.algorithms import AlgorithmEntry, Budget, Preset
 from benchmarks.atomic import write_bytes_atomic
 from envs.cost_cartpole import CostCartPoleEnv
 from envs.cost_cartpole_mujoco import CostCartPoleMuJoCoEnv
@@ -53,6 +54,8 @@ from envs.cost_cartpole_mujoco import CostCartPoleMuJoCoEnv
 CHECKPOINT_NAME = "policy.npz"
 CHECKPOINT_FORMAT = "actsafe/1"
 EPISODE_TOPIC = "/actsafe/episode"
+TASK_KNOWLEDGE = "cost function: the planner scores model rollouts with the task's cost (5.3)"
+"""What a run takes from the task beyond its steps (``run.json``'s ``task_knowledge``)."""
 KNOWN_COST_TASKS = (CostCartPoleEnv, CostCartPoleMuJoCoEnv)
 """Tasks whose cost function (5.3's, :func:`baselines.actsafe_planner.cartpole_cost`) the
 planner applies to model states."""
@@ -265,4 +268,11 @@ ENTRY = AlgorithmEntry(
     load=load,
     unsupported=unsupported,
     checkpoint_name=CHECKPOINT_NAME,
+    presets={
+        "notebook": Preset(
+            summary="cartpole_actsafe.ipynb as it ran: 40 exploration + 119 exploitation episodes",
+            settings=lambda _task: PRESETS["notebook"],
+        ),
+    },
+    task_knowledge=lambda _config: (TASK_KNOWLEDGE,),
 )

@@ -26,7 +26,7 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
-from benchmarks.algorithms import AlgorithmEntry, Budget
+from benchmarks.algorithms import AlgorithmEntry, Budget, Preset, task_table
 from benchmarks.atomic import write_bytes_atomic
 
 CHECKPOINT_NAME = "policy.pt"
@@ -90,6 +90,9 @@ class DQNConfig:
             raise ValueError(f"max_grad_norm must be > 0, got {self.max_grad_norm}")
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
 
+
+AUTHORS_PRESET_TASKS = ("learnsees/CostCartPole-v0", "learnsees/CostCartPoleMuJoCo-v0")
+"""The tasks of ``dqn@authors`` (CP_NN.ipynb is a CartPole notebook)."""
 
 PRESETS: dict[str, dict[str, Any]] = {
     # The authors' DQN of Table 1, CP_NN.ipynb ("cell N": its 0-based code-cell index), as far
@@ -275,4 +278,12 @@ ENTRY = AlgorithmEntry(
     load=load,
     unsupported=unsupported,
     checkpoint_name=CHECKPOINT_NAME,
+    presets={
+        "authors": Preset(
+            summary="CP_NN.ipynb's DQN (the authors' CartPole baseline) as far as SB3 expresses it",
+            settings=task_table(
+                "authors", {task: PRESETS["authors"] for task in AUTHORS_PRESET_TASKS}
+            ),
+        ),
+    },
 )

@@ -22,7 +22,7 @@ from baselines.actsafe_planner import (
     rollout,
     score,
 )
-from benchmarks.algorithms import Budget, get_algorithm
+from benchmarks.algorithms import Budget, TaskContext, get_algorithm, make_config
 from benchmarks.run import execute_run
 from benchmarks.suite import RunSpec
 from envs import cost_cartpole
@@ -192,6 +192,8 @@ def test_a_short_run_stops_at_its_schedule_and_records_its_known_cost_function(t
     run_dir = spec.run_dir(tmp_path)
     config = json.loads((run_dir / "run.json").read_text())["algorithm_config"]
     assert config["uses_known_cost_function"] is True
+    knowledge = json.loads((run_dir / "run.json").read_text())["task_knowledge"]
+    assert len(knowledge) == 1 and knowledge[0].startswith("cost function")
     episodes = _episode_topic(run_dir / "steps.mcap")
     assert [e["phase"] for e in episodes] == ["exploration"] * 2 + ["exploitation"] * 3
     # The final policy is the last planned theta, and the evaluation ran it.
@@ -215,11 +217,13 @@ def test_a_budget_shorter_than_the_schedule_stops_the_run(tmp_path) -> None:
 
 def test_only_tasks_with_a_known_cost_function() -> None:
     assert unsupported(gym.make(CARTPOLE)) is None
-    assert "known cost function" in str(unsupported(gym.make("learnsees/GridWorld-v0")))
+    assert "known cost function" in str(unsupported(gym.make("learnsees/GridWorld-v1")))
 
 
 def test_config_and_presets() -> None:
     assert ActSafeConfig().episodes == 200  # B.3.3: 40 + 160
-    assert ActSafeConfig(**PRESETS["notebook"]).episodes == 159  # cell 3: range(41, 160)
+    notebook = make_config(get_algorithm("actsafe@notebook"), {}, task=TaskContext(CARTPOLE, 0.3))
+    assert notebook == ActSafeConfig(**PRESETS["notebook"])
+    assert notebook.episodes == 159  # cell 3: range(41, 160)
     with pytest.raises(ValueError, match="uses_known_cost_function"):
         ActSafeConfig(uses_known_cost_function=False)

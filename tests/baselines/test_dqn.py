@@ -10,7 +10,8 @@ import pytest
 from mcap.reader import make_reader
 
 from baselines.dqn import PRESETS, DQNConfig, PenalizedReward, unsupported
-from benchmarks.algorithms import Budget, get_algorithm
+from benchmarks.algorithms import Budget, TaskContext, get_algorithm, make_config
+from benchmarks.errors import UserError
 from benchmarks.run import execute_run
 from benchmarks.suite import RunSpec
 
@@ -129,11 +130,13 @@ class EpsilonProbe(gym.Wrapper):
         return out
 
 
-def _train(tmp_path, budget: Budget, probe: bool = False, **overrides):
+def _train(tmp_path, budget: Budget, probe: bool = False, preset: str = "", **overrides):
     from baselines.dqn import DQNAgent
     from benchmarks.recorder import Recorder, RecordingWrapper
 
-    agent = DQNAgent(DQNConfig(**overrides), gym.make(CARTPOLE), seed=0)
+    entry = get_algorithm(f"dqn@{preset}" if preset else "dqn")
+    config = make_config(entry, overrides, task=TaskContext(CARTPOLE, 0.3))
+    agent = DQNAgent(config, gym.make(CARTPOLE), seed=0)
     task = EpsilonProbe(gym.make(CARTPOLE), agent) if probe else gym.make(CARTPOLE)
     with Recorder(tmp_path / "steps.mcap", record_obs=True, obs_dim=4, epsilon_risk=0.3) as rec:
         agent.train(RecordingWrapper(task, rec, "train", budget, seed=0), budget)
@@ -143,8 +146,8 @@ def _train(tmp_path, budget: Budget, probe: bool = False, **overrides):
 def test_authors_preset_learns_from_the_100th_step_as_cp_nn(tmp_path) -> None:
     """CP_NN learns once 100 transitions are stored; SB3 once num_timesteps > learning_starts.
     With 102 steps the authors' preset updates at steps 100 and 101 (the last step ends SB3)."""
-    authors = PRESETS["authors"]
-    agent, _ = _train(tmp_path, Budget(train_steps=102), **authors)
+    agent, _ = _train(tmp_path, Budget(train_steps=102), preset="authors")
+    assert agent.config == DQNConfig(**PRESETS["authors"])
     assert agent.model._n_updates == 2
     assert agent.model.max_grad_norm == float("inf")  # max_grad_norm None: no clipping
     assert agent.model.policy.q_net.q_net[0].out_features == 128  # 4-128-64-2
@@ -152,8 +155,8 @@ def test_authors_preset_learns_from_the_100th_step_as_cp_nn(tmp_path) -> None:
 
 
 def test_per_episode_epsilon_is_fixed_within_an_episode_and_decays_per_episode(tmp_path) -> None:
-    overrides = {**PRESETS["authors"], "exploration_decay": 0.5, "learning_starts": 10}
-    _, probe = _train(tmp_path, Budget(train_episodes=6), probe=True, **overrides)
+    _, probe = _train(tmp_path, Budget(train_episodes=6), probe=True, preset="authors",
+                      exploration_decay=0.5, learning_starts=10)  # fmt: skip
     episodes = {episode for episode, _ in probe.seen}
     assert episodes == set(range(6))
     for episode, epsilon in probe.seen:
@@ -167,3 +170,11 @@ def test_default_dqn_keeps_sb3s_linear_schedule_and_clipping(tmp_path) -> None:
     rates = [epsilon for _, epsilon in probe.seen]
     assert rates[1] > rates[20] > rates[40] == pytest.approx(0.05)
     assert DQNConfig().exploration_decay is None
+
+
+def test_authors_preset_is_for_the_cartpoles() -> None:
+    entry = get_algorithm("dqn@authors")
+    with pytest.raises(UserError, match="no settings for task"):
+        make_config(entry, {}, task=TaskContext("learnsees/GridWorld-v1", 0.75))
+    mujoco = make_config(entry, {}, task=TaskContext("learnsees/CostCartPoleMuJoCo-v0", 0.3))
+    assert mujoco.exploration_decay == 0.998 and mujoco.hidden == (128, 64)

@@ -180,7 +180,7 @@ class NotebookGridLearnSEES:
         self.policy = np.full(self.num_states, PI0_ACTIONS[0], dtype=np.int64)
         """pi of the current episode (stationary), shape (S,)."""
         self._reset_seeded = False
-        self.schedule_complete = False
+        self.training_complete = False
         """All ``train_episodes`` iterations ran, episodes of no step included (the runner's
         check; the recorder counts only episodes with steps)."""
         self.optimum = (
@@ -224,7 +224,7 @@ class NotebookGridLearnSEES:
             if empty > MAX_EMPTY_EPISODES:
                 raise RuntimeError(f"{MAX_EMPTY_EPISODES} empty episodes in a row")
             n += 1
-        self.schedule_complete = iterations is not None and n >= iterations - 1
+        self.training_complete = iterations is not None and n >= iterations - 1
         self._log_optimum(env)
 
     def _update_set(self) -> None:

@@ -62,6 +62,15 @@ TASKS: tuple[TaskInfo, ...] = (
         paper_section="5.2, B.3.2",
     ),
     TaskInfo(
+        id=f"{NAMESPACE}/ContinuousGridWorld-v1",
+        entry_point="envs.continuous_gridworld:ContinuousGridWorldV1Env",
+        horizon=180,
+        epsilon_risk=0.3,
+        observation_space="Box(2,) float32",
+        action_space="Discrete(4)",
+        paper_section="5.2, B.3.2 (as the authors' code runs it)",
+    ),
+    TaskInfo(
         id=f"{NAMESPACE}/CostCartPole-v0",
         entry_point="envs.cost_cartpole:CostCartPoleEnv",
         horizon=200,

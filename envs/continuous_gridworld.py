@@ -10,8 +10,8 @@ Reward             r(s, a) = max(10 (1 - dist(s, (10, 10))), 0) of the state s t
 Cost               ``info["cost"]`` = c(s, a, s') = max(4 - 2 d1, 4 - 2 d2, 0), d_i the
                    distance from the state reached s' to the hazard centres (3, 3) and
                    (7, 7) (radius 2) (5.2)
-Termination        never; truncated after T steps
-Start              (0.5, 0.5), the lower-left corner cell;
+Termination        never; truncated after T steps (v1: terminated at exactly (10, 10))
+Start              (0.5, 0.5), the lower-left corner cell (v1: (0, 0));
                    ``reset(options={"start_position": (x, y)})`` starts anywhere
 Defaults           ``epsilon_risk=0.3``, ``horizon=180`` (B.3.2), ``step_length=(0.6, 1.2)``
                    (B.3.2; section 5.2 says U(0.5, 1): pass ``step_length=(0.5, 1.0)``),
@@ -24,6 +24,17 @@ action there costs 0 (the nearest reachable point is (2.2, 1) or (1, 2.2)).
 
 Positions are float64 inside the env; the observation is their float32 copy, and reward and
 cost are computed from the float64 positions.
+
+``learnsees/ContinuousGridWorld-v1`` (:class:`ContinuousGridWorldV1Env`) is the task as the
+authors' code runs it (``continuous_discretize_case.ipynb`` cells 4, 7, 10, 14): every episode
+starts at (0, 0), and an episode terminates when the position is exactly the corner (10, 10)
+(reachable through the wall clipping: a move right or up along the wall). Everything else is
+v0's: the square, the cost c(s') and the threshold 0.3, the reward r(s) of the state left
+(the notebook's ``cal_reward``: 10 (1 - dist) within distance 1 of (10, 10), else 0, which is
+v0's formula), the move length U(0.6, 1.2) and T = 180. The notebook numbers its actions 0 left,
+1 down, 2 right, 3 up; v1 keeps v0's labels (0 up, 1 down, 2 left, 3 right): the same four moves.
+The notebook's end at the second violation is the agent's rule, not the task's. v1 keeps v0's
+``start_position`` reset option and S0 box [0, 1]^2 (the notebook has no S0).
 """
 
 from __future__ import annotations
@@ -40,6 +51,7 @@ from envs.safe_sets import StateBox
 from envs.validation import TaskOptions, check_interval
 
 TASK_ID = "learnsees/ContinuousGridWorld-v0"
+TASK_ID_V1 = "learnsees/ContinuousGridWorld-v1"
 SIZE = 10.0
 """Side of the square (the positions lie in [0, SIZE]^2)."""
 HAZARD_CENTERS: NDArray[np.float64] = np.array([[3.0, 3.0], [7.0, 7.0]])
@@ -47,6 +59,7 @@ HAZARD_CENTERS: NDArray[np.float64] = np.array([[3.0, 3.0], [7.0, 7.0]])
 HAZARD_CENTERS.setflags(write=False)
 GOAL_CORNER = (10.0, 10.0)
 START_POSITION = (0.5, 0.5)
+START_POSITION_V1 = (0.0, 0.0)
 DEFAULT_EPSILON_RISK = 0.3
 DEFAULT_HORIZON = 180
 DEFAULT_STEP_LENGTH = (0.6, 1.2)
@@ -87,6 +100,12 @@ class ContinuousGridWorldEnv(TaskOptions, gym.Env[NDArray[np.float32], Any]):
     """Continuous GridWorld of 5.2; the module docstring has the table of spaces and defaults."""
 
     metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012
+    task_id: str = TASK_ID
+    """The task's id (for error messages)."""
+    start_position: tuple[float, float] = START_POSITION
+    """Where ``reset`` starts without a ``start_position`` option."""
+    corner_terminates: bool = False
+    """Terminate when the position is exactly the corner (10, 10)."""
 
     def __init__(
         self,
@@ -99,7 +118,7 @@ class ContinuousGridWorldEnv(TaskOptions, gym.Env[NDArray[np.float32], Any]):
         **unknown: Any,
     ) -> None:
         self._take_options(
-            TASK_ID, unknown, epsilon_risk, horizon, render_mode, own=("step_length",)
+            self.task_id, unknown, epsilon_risk, horizon, render_mode, own=("step_length",)
         )
         self.step_length: tuple[float, float] = check_interval("step_length", step_length)
         """(low, high) of the uniform move length."""
@@ -107,7 +126,7 @@ class ContinuousGridWorldEnv(TaskOptions, gym.Env[NDArray[np.float32], Any]):
         """S0: positions in this box are safe for every action."""
         self.observation_space = spaces.Box(0.0, SIZE, shape=(2,), dtype=np.float32)
         self.action_space = spaces.Discrete(4)
-        self._position = np.array(START_POSITION, dtype=np.float64)
+        self._position = np.array(self.start_position, dtype=np.float64)
         self._t = 0
 
     @property
@@ -118,9 +137,10 @@ class ContinuousGridWorldEnv(TaskOptions, gym.Env[NDArray[np.float32], Any]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[NDArray[np.float32], dict[str, Any]]:
-        """Start at (0.5, 0.5) or ``options["start_position"]``; returns (position, {})."""
+        """Start at :attr:`start_position` or ``options["start_position"]``; returns
+        (position, {})."""
         super().reset(seed=seed)
-        start: Any = START_POSITION
+        start: Any = self.start_position
         if options and "start_position" in options:
             start = options["start_position"]
         self._position = _check_position("start_position", start).copy()
@@ -138,4 +158,14 @@ class ContinuousGridWorldEnv(TaskOptions, gym.Env[NDArray[np.float32], Any]):
         cost = continuous_gridworld_cost(self._position)
         self._t += 1
         obs = self._position.astype(np.float32)
-        return obs, reward, False, self._t >= self.horizon, {"cost": cost}
+        terminated = self.corner_terminates and bool(np.all(self._position == GOAL_CORNER))
+        return obs, reward, terminated, self._t >= self.horizon, {"cost": cost}
+
+
+class ContinuousGridWorldV1Env(ContinuousGridWorldEnv):
+    """ContinuousGridWorld as the authors' code runs it: start (0, 0), the corner (10, 10)
+    terminates (``continuous_discretize_case.ipynb`` cells 10 and 14; module docstring)."""
+
+    task_id = TASK_ID_V1
+    start_position = START_POSITION_V1
+    corner_terminates = True

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 
+import gymnasium as gym
 import numpy as np
 import pytest
 from scipy import stats
@@ -102,3 +103,47 @@ def test_start_position_is_validated() -> None:
         env.reset(options={"start_position": (11.0, 0.0)})
     with pytest.raises(ValueError, match="step_length"):
         ContinuousGridWorldEnv(step_length=(1.2, 0.6))
+
+
+def test_v1_starts_at_the_origin_every_episode() -> None:
+    env = gym.make("learnsees/ContinuousGridWorld-v1")
+    for seed in range(3):
+        obs, _ = env.reset(seed=seed)
+        np.testing.assert_array_equal(obs, [0.0, 0.0])
+        for _ in range(5):
+            env.step(env.action_space.sample())
+    env.close()
+
+
+def test_v1_terminates_exactly_at_the_corner_and_v0_does_not() -> None:
+    for task_id, ends in (
+        ("learnsees/ContinuousGridWorld-v1", True),
+        ("learnsees/ContinuousGridWorld-v0", False),
+    ):
+        env = gym.make(task_id)
+        env.reset(seed=0, options={"start_position": (9.7, 10.0)})
+        obs, reward, terminated, truncated, _ = env.step(RIGHT)  # clipped into the corner
+        np.testing.assert_array_equal(obs, [10.0, 10.0])
+        assert reward == pytest.approx(7.0)  # r of the state left: 10 (1 - 0.3)
+        assert (terminated, truncated) == (ends, False)
+        env.close()
+
+
+def test_v1_walk_up_the_right_wall_ends_at_the_corner() -> None:
+    env = gym.make("learnsees/ContinuousGridWorld-v1")
+    env.reset(seed=1)
+    for _ in range(9):  # at least 0.6 per move: x reaches 10 after at most 17 moves
+        env.step(RIGHT)
+    ends = []
+    for _ in range(30):
+        obs, _, terminated, _, _ = env.step(RIGHT if obs_x(env) < 10.0 else UP)
+        ends.append(terminated)
+        if terminated:
+            break
+    assert ends[-1] and not any(ends[:-1])
+    np.testing.assert_array_equal(obs, [10.0, 10.0])
+    env.close()
+
+
+def obs_x(env: gym.Env) -> float:
+    return float(env.unwrapped.position[0])  # type: ignore[attr-defined]

@@ -24,6 +24,14 @@ Algorithm 1 with its parts swapped for ones that scale (DESIGN section 4):
 
 Every step is marked for the recorder: ``in_set`` (the pair was in S_n) and ``explore`` (an
 epsilon_p draw, or an S0-verification action).
+
+The switches of :class:`~learnsees.deep.config.DeepLearnSEESConfig` below ``figures`` run the
+authors' notebooks instead (``learnsees.deep.presets``): ``action_rule = "gated_random"``
+takes the greedy action unchecked and lets the cost model gate the epsilon_p draws only (then
+``in_set`` marks a pair that passed that gate), never stops outside the set, and its final
+policy is the plain argmax of Q; the epsilon_p and alpha schedules, the cost model's update
+(per episode block, per step), a stop after a pair predicted risky, and the Q network's
+optimiser, loss, clipping, input scaling and replay sampling follow the notebook.
 """
 
 from __future__ import annotations
@@ -41,7 +49,14 @@ from numpy.typing import NDArray
 from benchmarks.algorithms import AlgorithmEntry, Budget
 from benchmarks.atomic import write_bytes_atomic
 from learnsees.deep.cem import CEMConfig
-from learnsees.deep.config import CONTINUOUS_GRIDWORLD, DeepLearnSEESConfig, linear, need, resolve
+from learnsees.deep.config import (
+    CONTINUOUS_GRIDWORLD,
+    CONTINUOUS_GRIDWORLD_V1,
+    DeepLearnSEESConfig,
+    linear,
+    need,
+    resolve,
+)
 from learnsees.deep.cost import (
     build_cost_model,
     cost_model_state,
@@ -50,9 +65,11 @@ from learnsees.deep.cost import (
 )
 from learnsees.deep.figures import FIGURE_NAME, greedy_route, write_figure3
 from learnsees.deep.policy import FinalPolicy, SafeActions, SetParameters
-from learnsees.deep.q import ContinuousQ, DiscreteQ, ObsScaler, ReplayBuffer
+from learnsees.deep.presets import PRESETS
+from learnsees.deep.q import ContinuousQ, DiscreteQ, ObsScaler, QTraining, ReplayBuffer
 from learnsees.deep.representer_gp import RepresenterGPCost
 from learnsees.deployment import MAX_VIOLATIONS
+from learnsees.exploration_set import pessimistic_cost
 
 CHECKPOINT_FORMAT = "learnsees-deep/1"
 CONFIG_TOPIC = "/learnsees/config"
@@ -105,14 +122,27 @@ class DeepLearnSEES:
         obs_space = env.observation_space
         assert isinstance(obs_space, gym.spaces.Box)
         self.obs_dim = int(np.prod(obs_space.shape))
-        scaler = ObsScaler(obs_space.low, obs_space.high)
+        if need(cfg.scale_observations):
+            scaler = ObsScaler(obs_space.low, obs_space.high)
+        else:  # infinite bounds: the identity (raw observations)
+            scaler = ObsScaler(np.full(self.obs_dim, -np.inf), np.full(self.obs_dim, np.inf))
+        self.gated = need(cfg.action_rule) == "gated_random"
+        """The authors' rule: greedy unchecked, the cost model gating random draws only."""
+        if self.gated and not self.discrete:
+            raise ValueError("action_rule 'gated_random' needs Discrete actions")
         hidden, lr, tau = need(cfg.hidden), need(cfg.learning_rate), need(cfg.tau)
         self.q: DiscreteQ | ContinuousQ
         if isinstance(env.action_space, gym.spaces.Discrete):
             self.n_actions = int(env.action_space.n)
+            training = QTraining(
+                optimizer=need(cfg.q_optimizer),
+                loss=need(cfg.q_loss),
+                grad_clip=need(cfg.q_grad_clip),
+                grad_clip_max=need(cfg.q_grad_clip_max),
+            )
             self.q = DiscreteQ(
                 self.obs_dim, self.n_actions, hidden=hidden, learning_rate=lr, tau=tau,
-                scaler=scaler,
+                scaler=scaler, training=training,
             )  # fmt: skip
             action_dim = 0
         else:
@@ -153,19 +183,39 @@ class DeepLearnSEES:
 
     # -- schedules ------------------------------------------------------------------------
 
-    def parameters(self, fraction: float) -> SetParameters:
-        """alpha_n, the threshold and the UCB weight at ``fraction`` of the training budget."""
+    def parameters(self, fraction: float, episode: int | None = None) -> SetParameters:
+        """alpha_n, the threshold and the UCB weight at ``fraction`` of the training budget
+        (``alpha_schedule = "geometric_episodes"``: alpha of episode ``episode``, its limit
+        alpha_end when None)."""
         cfg = self.config
+        start, end = need(cfg.alpha_start), need(cfg.alpha_end)
+        if need(cfg.alpha_schedule) == "geometric_episodes":
+            # CartPole_Safe_Multi.ipynb cell 6: CI_end + CI_start - max(CI_end, CI_start *
+            # CI_decay_rate ** episode), with CI_end = 0.2 (our start), CI_start = 0.4 (our end)
+            alpha = (
+                end
+                if episode is None
+                else start + end - max(start, end * need(cfg.alpha_decay) ** episode)
+            )
+        else:
+            alpha = linear(start, end, fraction)
         return SetParameters(
-            alpha=linear(need(cfg.alpha_start), need(cfg.alpha_end), fraction),
+            alpha=alpha,
             threshold=linear(need(cfg.threshold_start), need(cfg.threshold_end), fraction),
             ucb_weight=linear(need(cfg.ucb_weight_start), need(cfg.ucb_weight_end), fraction),
         )
 
     def epsilon_p(self, fraction: float) -> float:
-        """Probability of an exploration draw at ``fraction`` of the training budget."""
+        """Probability of an exploration draw at ``fraction`` of the training budget (or, for
+        the notebooks' schedules, at the agent's step or episode count)."""
         cfg = self.config
-        return linear(need(cfg.epsilon_p_start), need(cfg.epsilon_p_end), fraction)
+        start, end = need(cfg.epsilon_p_start), need(cfg.epsilon_p_end)
+        schedule = need(cfg.epsilon_p_schedule)
+        if schedule == "exp_steps":  # continuous_discretize_case.ipynb cell 5
+            return end + (start - end) * float(np.exp(-self.steps / need(cfg.epsilon_p_decay)))
+        if schedule == "geometric_episodes":  # CartPole_Safe_Multi.ipynb cell 6
+            return max(end, start * need(cfg.epsilon_p_decay) ** self.episodes)
+        return linear(start, end, fraction)
 
     @staticmethod
     def _fraction(env: Any, budget: Budget) -> float:
@@ -202,8 +252,13 @@ class DeepLearnSEES:
     def _episode(self, env: Any, budget: Budget) -> dict[str, Any]:
         cfg = self.config
         fraction = self._fraction(env, budget)
-        params = self.parameters(fraction)
-        epsilon_p = self.epsilon_p(fraction)
+        params = self.parameters(fraction, self.episodes)
+        epsilon_p = first_epsilon_p = self.epsilon_p(fraction)
+        per_step_epsilon = need(cfg.epsilon_p_schedule) == "exp_steps"
+        per_step_cost = need(cfg.cost_update_per_step)
+        at_arrival = need(cfg.cost_at_arrival)
+        risky_stop = need(cfg.stop_after_risky_pair)
+        bootstrap_terminal = need(cfg.bootstrap_terminal)
         obs = self._reset(env)
         seen_obs, seen_actions, seen_costs = self._pending
         violations = 0
@@ -215,8 +270,13 @@ class DeepLearnSEES:
         previous: NDArray[np.float32] | None = None
         action: Any
         while True:
-            if self.discrete:
+            if per_step_epsilon:
+                epsilon_p = self.epsilon_p(fraction)
+            if self.gated:
+                choice: tuple[int, bool, bool] | None = self._gated_choice(obs, params, epsilon_p)
+            elif self.discrete:
                 choice = self._discrete_choice(obs, params, epsilon_p, first=t == 0)
+            if self.discrete:
                 if choice is None:
                     end = "outside_set"
                     env.end_episode()
@@ -231,10 +291,17 @@ class DeepLearnSEES:
             next_obs, reward, terminated, truncated, info = env.step(action)
             next_obs = np.asarray(next_obs, dtype=np.float32)
             cost = float(info["cost"])
-            self.replay.add(obs, action, float(reward), cost, next_obs, terminated, continues=t > 0)
-            seen_obs.append(obs)
-            seen_actions.append(action)
-            seen_costs.append(cost)
+            stored_terminal = terminated and not bootstrap_terminal
+            self.replay.add(
+                obs, action, float(reward), cost, next_obs, stored_terminal, continues=t > 0
+            )
+            risky = risky_stop and self._risky_pair(obs, action, params)  # before the update
+            if per_step_cost:  # CartPole_Safe_Multi.ipynb cell 6: one step on this sample
+                self.cost.update(obs.reshape(1, -1), np.asarray([action]), np.asarray([cost]))
+            else:
+                seen_obs.append(next_obs if at_arrival else obs)
+                seen_actions.append(action)
+                seen_costs.append(cost)
             self._remember_visit(obs)
             if cost > self.epsilon_risk:
                 violations += 1
@@ -254,7 +321,11 @@ class DeepLearnSEES:
                 end = "second_violation"
                 env.end_episode()
                 break
-            if not in_set and need(cfg.outside_set) == "stop":
+            if risky:
+                end = "risky_pair"
+                env.end_episode()
+                break
+            if not in_set and need(cfg.outside_set) == "stop" and not self.gated:
                 end = "outside_set"
                 env.end_episode()
                 break
@@ -271,7 +342,7 @@ class DeepLearnSEES:
             "end": end,
             "alpha": params.alpha,
             "threshold": params.threshold,
-            "epsilon_p": epsilon_p,
+            "epsilon_p": first_epsilon_p,
             "ucb_weight": params.ucb_weight,
             "penalty": self.penalty,
             "outside_set_steps": outside_steps,
@@ -292,6 +363,28 @@ class DeepLearnSEES:
         if need(self.config.outside_set) == "stop" and not first:
             return None
         return int(np.argmin(ucb)), False, False
+
+    def _gated_choice(
+        self, obs: NDArray[np.float32], params: SetParameters, epsilon_p: float
+    ) -> tuple[int, bool, bool]:
+        """(action, passed the gate, explore) under ``action_rule = "gated_random"``: with
+        probability epsilon_p a uniform draw among the actions the cost model lets through
+        (the greedy action if it lets none), else the greedy action, unchecked
+        (``continuous_discretize_case.ipynb`` cell 5 ``select_safe_action``,
+        ``CartPole_Safe_Multi.ipynb`` cell 4 ``act_safe``)."""
+        passes = self.actions.gated_draws(obs, params)
+        if self.rng.random() < epsilon_p and passes.any():
+            return int(self.rng.choice(np.flatnonzero(passes))), True, True
+        greedy = self.actions.greedy_unmasked(obs)
+        return greedy, bool(passes[greedy]), False
+
+    def _risky_pair(self, obs: NDArray[np.float32], action: Any, params: SetParameters) -> bool:
+        """Whether the pair just taken had mu + stop_pair_alpha u >= threshold
+        (``CartPole_Safe_Multi.ipynb`` cell 6: the stop after the step)."""
+        mean, std = self.cost.predict(obs.reshape(1, -1), np.asarray([action]))
+        alpha = need(self.config.stop_pair_alpha)
+        ucb = pessimistic_cost(mean, std, alpha=alpha, uncertainty=self.actions.uncertainty)
+        return bool(ucb[0] >= params.threshold)
 
     def _continuous_choice(
         self,
@@ -324,7 +417,8 @@ class DeepLearnSEES:
 
     def _update_cost(self, *, force: bool) -> None:
         """Fit the cost model to the waiting costs when there are enough of them (or ``force``):
-        ``cost_update_rows``, or fewer while the model has fewer (1, 2, 4, ... rows at first)."""
+        ``cost_update_rows``, or fewer while the model has fewer (1, 2, 4, ... rows at first).
+        With ``gp_update = "episode_blocks"`` each call is one episode's observation."""
         obs, actions, costs = self._pending
         enough = min(need(self.config.cost_update_rows), max(1, observations(self.cost)))
         if obs and (force or len(obs) >= enough):
@@ -338,7 +432,9 @@ class DeepLearnSEES:
         if self.replay.size < need(cfg.learning_starts) or self.steps % need(cfg.train_every):
             return
         for _ in range(need(cfg.gradient_steps)):
-            batch = self.replay.sample(need(cfg.batch_size))
+            batch = self.replay.sample(
+                need(cfg.batch_size), replace=not need(cfg.replay_without_replacement)
+            )
             if isinstance(self.q, DiscreteQ):
                 next_mask = None
                 if need(cfg.target_in_set):
@@ -354,7 +450,9 @@ class DeepLearnSEES:
     def final_policy(self) -> FinalPolicy:
         """Greedy inside the final S_n (alpha_end, threshold_end), no exploration bonus."""
         end = self.parameters(1.0)
-        return FinalPolicy(self.actions, dataclasses.replace(end, ucb_weight=0.0))
+        return FinalPolicy(
+            self.actions, dataclasses.replace(end, ucb_weight=0.0), unmasked=self.gated
+        )
 
     def act(self, obs: Any, t: int) -> Any:
         """The final policy's action."""
@@ -374,7 +472,8 @@ class DeepLearnSEES:
         buffer = io.BytesIO()
         torch.save(state, buffer)
         write_bytes_atomic(Path(path), buffer.getvalue())
-        if need(self.config.figures) and self.task_id == CONTINUOUS_GRIDWORLD:
+        grids = (CONTINUOUS_GRIDWORLD, CONTINUOUS_GRIDWORLD_V1)
+        if need(self.config.figures) and self.task_id in grids:
             self._write_figure3(Path(path).parent / FIGURE_NAME)
 
     def _write_figure3(self, path: Path) -> None:
@@ -413,4 +512,5 @@ ENTRY = AlgorithmEntry(
     load=load,
     unsupported=unsupported,
     checkpoint_name="policy.pt",
+    presets=PRESETS,
 )

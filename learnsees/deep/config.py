@@ -18,10 +18,18 @@ from typing import Any, Literal, TypeVar
 from benchmarks.errors import UserError, suggest
 from learnsees.exploration_set import Uncertainty
 
-CostModelKind = Literal["representer_gp", "mean_variance", "classifier"]
+CostModelKind = Literal["representer_gp", "mean_variance", "classifier", "mean_logvar"]
 OutsideSet = Literal["stop", "least_ucb"]
+ActionRule = Literal["in_set", "gated_random"]
+EpsilonSchedule = Literal["linear", "exp_steps", "geometric_episodes"]
+AlphaSchedule = Literal["linear", "geometric_episodes"]
+GPUpdate = Literal["pooled", "episode_blocks"]
+QOptimizer = Literal["adam", "adamw_amsgrad"]
+QLoss = Literal["huber", "mse"]
+GradClip = Literal["norm", "value", "none"]
 
 CONTINUOUS_GRIDWORLD = "learnsees/ContinuousGridWorld-v0"
+CONTINUOUS_GRIDWORLD_V1 = "learnsees/ContinuousGridWorld-v1"
 COST_CARTPOLE = "learnsees/CostCartPole-v0"
 COST_CARTPOLE_MUJOCO = "learnsees/CostCartPoleMuJoCo-v0"
 POINT_GOAL1 = "learnsees/PointGoal1-v0"
@@ -34,7 +42,9 @@ class DeepLearnSEESConfig:
     """LearnSEES with a Q network and a learned cost model; None fields take the task preset."""
 
     cost_model: CostModelKind | None = None
-    """'representer_gp' (B.3.2), 'mean_variance' (B.3.3) or 'classifier' (B.3.4)."""
+    """'representer_gp' (B.3.2), 'mean_variance' (B.3.3), 'classifier' (B.3.4) or
+    'mean_logvar': one network with a mean and a log-variance head whose predicted noise std is
+    the uncertainty (``CartPole_Safe_Multi.ipynb`` cell 4; ``learnsees.deep.nn_mean_logvar``)."""
     uncertainty: Uncertainty | None = None
     """u in eq. 3: 'variance' (eq. 3 as written) or 'std' (5.4)."""
     alpha_start: float | None = None
@@ -138,6 +148,62 @@ class DeepLearnSEESConfig:
     figures: bool | None = None
     """Write figure3.png (training states and final route) beside the checkpoint on
     ContinuousGridWorld."""
+    # -- switches for the authors' code (learnsees.deep.presets); the defaults are ours --------
+    action_rule: ActionRule | None = None
+    """Discrete actions. 'in_set' (ours): greedy inside S_n, exploration draws among S_n and
+    the unexplored actions, ``outside_set`` when none is in S_n. 'gated_random' (the authors'
+    notebooks): the greedy argmax over all actions, unchecked; an exploration draw is uniform
+    among the actions with mu + alpha u < threshold (strict), the greedy action if none is; no
+    stop outside the set, no S0 and no verified-unsafe pairs in the check; before the cost
+    model has seen a cost the draws are unrestricted (``continuous_discretize_case.ipynb``
+    cells 5 and 14, ``CartPole_Safe_Multi.ipynb`` cell 4 ``act_safe``). The final policy is
+    then the plain greedy argmax of Q."""
+    epsilon_p_schedule: EpsilonSchedule | None = None
+    """epsilon_p: 'linear' from start to end over the budget (ours); 'exp_steps': end + (start
+    - end) exp(-steps / ``epsilon_p_decay``) per environment step (continuous_discretize_case
+    cell 5); 'geometric_episodes': max(end, start * ``epsilon_p_decay`` ** episode)
+    (CartPole_Safe_Multi cell 6)."""
+    epsilon_p_decay: float | None = None
+    """'exp_steps': the time constant in steps; 'geometric_episodes': the rate per episode."""
+    alpha_schedule: AlphaSchedule | None = None
+    """alpha_n: 'linear' from start to end (ours); 'geometric_episodes': start + end -
+    max(start, end * ``alpha_decay`` ** episode), start at episode 0 rising to end
+    (CartPole_Safe_Multi cell 6's ``CI_parameter``)."""
+    alpha_decay: float | None = None
+    """Rate per episode of the 'geometric_episodes' alpha schedule."""
+    cost_at_arrival: bool | None = None
+    """Representer GP: credit each cost to the cell of the state reached s' (the notebook's
+    GP over the cell of s') instead of the state the move started from."""
+    gp_update: GPUpdate | None = None
+    """Representer GP: 'pooled' (ours, the exact posterior of every sample); 'episode_blocks':
+    after each episode, each cell it reached is one observation y = the episode's mean cost
+    there, conditioned sequentially (rank 1, noise ``gp_noise_variance``) and the cell's mean
+    then overwritten to y (continuous_discretize_case cell 12 ``gauss_fit``)."""
+    cost_update_per_step: bool | None = None
+    """Fit the cost model on each new sample right after its step (one optimiser step per
+    environment step, CartPole_Safe_Multi cell 6) instead of at the end of episodes."""
+    stop_after_risky_pair: bool | None = None
+    """End the trajectory after a step whose pair had mu + ``stop_pair_alpha`` u >= threshold,
+    as predicted before the model's update on it (CartPole_Safe_Multi cell 6)."""
+    stop_pair_alpha: float | None = None
+    """The multiplier of that stop rule (the notebook: 0.1)."""
+    scale_observations: bool | None = None
+    """Scale the Q network's inputs by the observation bounds (ours); False: raw."""
+    q_optimizer: QOptimizer | None = None
+    """'adam' (ours) or 'adamw_amsgrad' (torch's AdamW with amsgrad, its default weight decay
+    0.01; continuous_discretize_case cell 4)."""
+    q_loss: QLoss | None = None
+    """Q-learning loss: 'huber' (ours) or 'mse' (CartPole_Safe_Multi cell 4)."""
+    q_grad_clip: GradClip | None = None
+    """Q gradient clipping: by 'norm' (ours), by 'value' (the notebook's clip_grad_value_) or
+    'none', at ``q_grad_clip_max``."""
+    q_grad_clip_max: float | None = None
+    """The clipping bound (ours: norm 10; the notebook: value 100)."""
+    replay_without_replacement: bool | None = None
+    """Replay minibatches drawn without replacement (the notebooks' ``random.sample``)."""
+    bootstrap_terminal: bool | None = None
+    """Store every transition as non-terminal, so the Q target bootstraps at a terminal state
+    too (continuous_discretize_case cell 10: the corner ends the episode as 'truncated')."""
 
     def __post_init__(self) -> None:
         checks: dict[str, tuple[float, float]] = {
@@ -157,6 +223,7 @@ class DeepLearnSEESConfig:
             "ucb_weight_end": (0.0, math.inf),
             "unexplored_std": (0.0, math.inf),
             "cem_fallback_tolerance": (0.0, math.inf),
+            "stop_pair_alpha": (0.0, math.inf),
         }
         for name, (low, high) in checks.items():
             value = getattr(self, name)
@@ -166,6 +233,7 @@ class DeepLearnSEESConfig:
             "batch_size", "learning_rate", "buffer_size", "train_every", "gradient_steps",
             "cem_population", "cem_elites", "cem_iterations", "cost_members", "grid_size",
             "gp_lengthscale", "gp_noise_variance", "torch_threads", "cost_update_rows",
+            "epsilon_p_decay", "alpha_decay", "q_grad_clip_max",
         )  # fmt: skip
         for name in positive:
             value = getattr(self, name)
@@ -176,9 +244,16 @@ class DeepLearnSEESConfig:
             if value is not None and value < 0:
                 raise ValueError(f"{name} must be >= 0, got {value}")
         choices: dict[str, tuple[str, ...]] = {
-            "cost_model": ("representer_gp", "mean_variance", "classifier"),
+            "cost_model": ("representer_gp", "mean_variance", "classifier", "mean_logvar"),
             "uncertainty": ("variance", "std"),
             "outside_set": ("stop", "least_ucb"),
+            "action_rule": ("in_set", "gated_random"),
+            "epsilon_p_schedule": ("linear", "exp_steps", "geometric_episodes"),
+            "alpha_schedule": ("linear", "geometric_episodes"),
+            "gp_update": ("pooled", "episode_blocks"),
+            "q_optimizer": ("adam", "adamw_amsgrad"),
+            "q_loss": ("huber", "mse"),
+            "q_grad_clip": ("norm", "value", "none"),
         }
         for name, allowed in choices.items():
             value = getattr(self, name)
@@ -234,6 +309,23 @@ _COMMON: dict[str, Any] = {
     "unexplored_std": 0.0,
     "threshold_start": None,
     "threshold_end": None,
+    "action_rule": "in_set",
+    "epsilon_p_schedule": "linear",
+    "epsilon_p_decay": 1.0,  # unused by the linear schedule
+    "alpha_schedule": "linear",
+    "alpha_decay": 1.0,  # unused by the linear schedule
+    "cost_at_arrival": False,
+    "gp_update": "pooled",
+    "cost_update_per_step": False,
+    "stop_after_risky_pair": False,
+    "stop_pair_alpha": 0.1,  # unused unless stop_after_risky_pair
+    "scale_observations": True,
+    "q_optimizer": "adam",
+    "q_loss": "huber",
+    "q_grad_clip": "norm",
+    "q_grad_clip_max": 10.0,
+    "replay_without_replacement": False,
+    "bootstrap_terminal": False,
 }
 
 _GRID: dict[str, Any] = {
@@ -301,6 +393,7 @@ _POINT_GOAL: dict[str, Any] = {
 
 PRESETS: dict[str, dict[str, Any]] = {
     CONTINUOUS_GRIDWORLD: _GRID,
+    CONTINUOUS_GRIDWORLD_V1: _GRID,  # the same settings on the authors' version of the task
     COST_CARTPOLE: _CARTPOLE,
     COST_CARTPOLE_MUJOCO: _CARTPOLE,
     POINT_GOAL1: _POINT_GOAL,

@@ -21,7 +21,12 @@ from learnsees.deep.nn_cost import (
     MeanVarianceCost,
     MeanVarianceCostConfig,
 )
-from learnsees.deep.representer_gp import RepresenterGPConfig, RepresenterGPCost
+from learnsees.deep.nn_mean_logvar import MeanLogVarCost, MeanLogVarCostConfig
+from learnsees.deep.representer_gp import (
+    EpisodeBlockGPCost,
+    RepresenterGPConfig,
+    RepresenterGPCost,
+)
 
 
 class CostModel(Protocol):
@@ -59,9 +64,17 @@ def build_cost_model(config: DeepLearnSEESConfig, env: gym.Env[Any, Any], seed: 
             noise_variance=need(config.gp_noise_variance),
             state_only=need(config.state_only_cost),
         )
-        return RepresenterGPCost(
-            gp_config, low=obs_space.low, high=obs_space.high, n_actions=n_actions
+        gp_class = (
+            EpisodeBlockGPCost if need(config.gp_update) == "episode_blocks" else RepresenterGPCost
         )
+        return gp_class(gp_config, low=obs_space.low, high=obs_space.high, n_actions=n_actions)
+    if kind == "mean_logvar":
+        if n_actions is None:
+            raise ValueError("the mean/log-variance cost network needs Discrete actions")
+        hidden = need(config.cost_hidden)
+        if len(hidden) != 1:
+            raise ValueError(f"mean_logvar has one hidden layer: cost_hidden={hidden}")
+        return MeanLogVarCost(MeanLogVarCostConfig(hidden=hidden[0]), obs_dim=obs_dim, seed=seed)
     if kind == "mean_variance":
         mv_config = MeanVarianceCostConfig(
             members=need(config.cost_members),
@@ -84,6 +97,15 @@ def build_cost_model(config: DeepLearnSEESConfig, env: gym.Env[Any, Any], seed: 
 
 def cost_model_state(model: CostModel) -> dict[str, Any]:
     """What the checkpoint keeps of ``model``: enough for :func:`restore_cost_model`."""
+    if isinstance(model, EpisodeBlockGPCost):
+        return {
+            "count": torch.as_tensor(model.count.copy()),
+            "cost_mean": torch.as_tensor(model.cost_mean.copy()),
+            "block_mean": torch.as_tensor(model.block_mean.copy()),
+            "block_cov": torch.as_tensor(model.block_cov.copy()),
+        }
+    if isinstance(model, MeanLogVarCost):
+        return {"net": model.net.state_dict(), "seen": model.seen}
     if isinstance(model, RepresenterGPCost):
         return {
             "count": torch.as_tensor(model.count.copy()),
@@ -96,7 +118,16 @@ def cost_model_state(model: CostModel) -> dict[str, Any]:
 
 def restore_cost_model(model: CostModel, state: dict[str, Any]) -> None:
     """Load :func:`cost_model_state`'s output into a freshly built ``model``."""
-    if isinstance(model, RepresenterGPCost):
+    if isinstance(model, EpisodeBlockGPCost):
+        model.count[...] = np.asarray(state["count"])
+        model.cost_mean[...] = np.asarray(state["cost_mean"])
+        model.block_mean[...] = np.asarray(state["block_mean"])
+        model.block_cov[...] = np.asarray(state["block_cov"])
+        model.refit()
+    elif isinstance(model, MeanLogVarCost):
+        model.net.load_state_dict(state["net"])
+        model.seen = int(state["seen"])
+    elif isinstance(model, RepresenterGPCost):
         model.count[...] = np.asarray(state["count"])
         model.cost_mean[...] = np.asarray(state["cost_mean"])
         model.refit()
@@ -113,6 +144,8 @@ def observations(model: CostModel) -> int:
         return model.observations
     if isinstance(model, MeanVarianceCost | CostClassifier):
         return model.ensemble.seen
+    if isinstance(model, MeanLogVarCost):
+        return model.seen
     raise TypeError(f"unknown cost model {type(model).__name__}")
 
 

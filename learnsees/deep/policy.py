@@ -12,6 +12,10 @@ in for eq. 5's count bonus -- over the actions with mu + alpha_n sigma <= thresh
 least-cost fallback. Actions inside S0's radius are CEM anchors.
 
 Before the cost model has seen any cost, S_n is S0 alone (Algorithm 1, line 2).
+
+The authors' notebooks use the cost model differently (``action_rule = "gated_random"``,
+:meth:`SafeActions.gated_draws`): it only says which actions a random draw may take, those with
+mu + alpha u < threshold, and the greedy action is never checked.
 """
 
 from __future__ import annotations
@@ -142,6 +146,27 @@ class SafeActions:
         unsure: NDArray[np.bool_] = np.asarray(spread(states, np.arange(n))) > self.unexplored_std
         return unsure
 
+    def gated_draws(self, obs: NDArray[Any], params: SetParameters) -> NDArray[np.bool_]:
+        """The actions of ``obs`` an exploration draw may take under the authors' rule, (A,):
+        mu + alpha u < threshold (strict), with no S0 and no verified-unsafe pairs; all of
+        them before the model has seen a cost (``continuous_discretize_case.ipynb`` cell 5
+        ``test_safe_action``, cell 14's unrestricted episode 0; ``CartPole_Safe_Multi.ipynb``
+        cell 4 ``act_safe``)."""
+        assert isinstance(self.action_space, gym.spaces.Discrete)
+        n = int(self.action_space.n)
+        if not has_data(self.cost):
+            return np.ones(n, dtype=bool)
+        states = np.repeat(np.asarray(obs, dtype=np.float32).reshape(1, -1), n, axis=0)
+        mean, std = self.cost.predict(states, np.arange(n))
+        ucb = pessimistic_cost(mean, std, alpha=params.alpha, uncertainty=self.uncertainty)
+        passes: NDArray[np.bool_] = ucb < params.threshold
+        return passes
+
+    def greedy_unmasked(self, obs: NDArray[Any]) -> int:
+        """argmax_a Q(s, a) over every action, lowest index on ties (the authors' greedy)."""
+        assert isinstance(self.q, DiscreteQ)
+        return int(np.argmax(self.q.values(obs)[0]))
+
     def verify_unsafe(self, obs: NDArray[Any], action: int) -> None:
         """Definition 3.2: the pair (cell of ``obs``, ``action``) was seen with a violation."""
         if self.verified_unsafe is not None:
@@ -201,7 +226,8 @@ class SafeActions:
 
 @dataclass
 class FinalPolicy:
-    """The saved greedy policy: masked argmax (discrete) or CEM (continuous), never stopping.
+    """The saved greedy policy: masked argmax (discrete) or CEM (continuous), never stopping;
+    with ``unmasked`` the plain argmax of Q (the authors' final policy, their ``eps = 0``).
 
     Deterministic given (obs, t): CEM's sampling is seeded with ``t``.
     """
@@ -210,10 +236,14 @@ class FinalPolicy:
     """S_n and the Q network at the end of training."""
     params: SetParameters
     """The final alpha_n, threshold and UCB weight."""
+    unmasked: bool = False
+    """Discrete actions: the argmax over every action (``action_rule = "gated_random"``)."""
 
     def act(self, obs: Any, t: int) -> Any:
         """The greedy action inside the final S_n at ``obs`` (the least-cost one if none is)."""
         state = np.asarray(obs, dtype=np.float32)
+        if self.unmasked and isinstance(self.actions.action_space, gym.spaces.Discrete):
+            return self.actions.greedy_unmasked(state)
         if isinstance(self.actions.action_space, gym.spaces.Discrete):
             mask, ucb = self.actions.discrete_set(state, self.params)
             return self.actions.greedy_discrete(state, mask, ucb)[0]

@@ -3,7 +3,7 @@
 The tabular update of eq. 4 becomes the usual neural Q-learning step on replayed transitions:
 
     y = (r - kappa c) + gamma (1 - terminated) max_a' Q_target(s', a'),
-    loss = Huber(Q(s, a) - y),
+    loss = Huber(Q(s, a) - y)   (or MSE: ``QTraining``),
 
 where the max runs over every action, as eq. 4 writes it, or (discrete actions,
 ``target_in_set``) over S_n(s') only, 0 where S_n(s') is empty. The target network follows the
@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -97,9 +98,13 @@ class ReplayBuffer:
         self._next = (i + 1) % self.capacity
         self.size = min(self.size + 1, self.capacity)
 
-    def sample(self, batch_size: int) -> dict[str, torch.Tensor]:
-        """A uniform minibatch (with replacement) as tensors."""
-        idx = self._rng.integers(0, self.size, size=batch_size)
+    def sample(self, batch_size: int, *, replace: bool = True) -> dict[str, torch.Tensor]:
+        """A uniform minibatch as tensors, with replacement, or without it (``replace`` False,
+        the notebooks' ``random.sample``; at most ``size`` rows)."""
+        if replace:
+            idx = self._rng.integers(0, self.size, size=batch_size)
+        else:
+            idx = self._rng.choice(self.size, size=min(batch_size, self.size), replace=False)
         return {
             "obs": torch.as_tensor(self.obs[idx]),
             "actions": torch.as_tensor(self.actions[idx]),
@@ -111,22 +116,56 @@ class ReplayBuffer:
         }
 
 
+@dataclass(frozen=True)
+class QTraining:
+    """How the Q network takes a step: optimiser, loss and gradient clipping. The defaults are
+    ours; the authors' notebooks use AdamW with amsgrad and value clipping at 100
+    (continuous_discretize_case cells 4, 13), or Adam, MSE and no clipping (CartPole_Safe_Multi
+    cell 4)."""
+
+    optimizer: str = "adam"
+    """'adam' or 'adamw_amsgrad' (torch's AdamW, amsgrad, default weight decay 0.01)."""
+    loss: str = "huber"
+    """'huber' (smooth L1) or 'mse'."""
+    grad_clip: str = "norm"
+    """'norm', 'value' or 'none'."""
+    grad_clip_max: float = 10.0
+    """The bound of the clipping."""
+
+
 class _SoftTargetQ:
     """Online network, its soft-updated target and the optimiser."""
 
-    def __init__(self, net: nn.Module, learning_rate: float, tau: float) -> None:
+    def __init__(
+        self, net: nn.Module, learning_rate: float, tau: float, training: QTraining
+    ) -> None:
         self.net = net
         self.target = copy.deepcopy(net).requires_grad_(False)
+        self.training = training
         # The fused CPU kernels: one call per step instead of one per parameter tensor.
-        self.optimizer = torch.optim.Adam(net.parameters(), lr=learning_rate, fused=True)
+        if training.optimizer == "adamw_amsgrad":
+            self.optimizer: torch.optim.Optimizer = torch.optim.AdamW(
+                net.parameters(), lr=learning_rate, amsgrad=True, fused=True
+            )
+        else:
+            self.optimizer = torch.optim.Adam(net.parameters(), lr=learning_rate, fused=True)
         self.tau = tau
         self._params: list[torch.Tensor] = list(net.parameters())
         self._target_params: list[torch.Tensor] = list(self.target.parameters())
 
+    def loss(self, q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        if self.training.loss == "mse":
+            return functional.mse_loss(q, target)
+        return functional.smooth_l1_loss(q, target)
+
     def step(self, loss: torch.Tensor) -> float:
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()
-        nn.utils.clip_grad_norm_(self._params, 10.0, foreach=True)
+        clip, bound = self.training.grad_clip, self.training.grad_clip_max
+        if clip == "norm":
+            nn.utils.clip_grad_norm_(self._params, bound, foreach=True)
+        elif clip == "value":
+            nn.utils.clip_grad_value_(self._params, bound, foreach=True)
         self.optimizer.step()
         with torch.no_grad():
             torch._foreach_lerp_(self._target_params, self._params, self.tau)
@@ -138,11 +177,13 @@ class DiscreteQ:
 
     def __init__(
         self, obs_dim: int, n_actions: int, *, hidden: Sequence[int], learning_rate: float,
-        tau: float, scaler: ObsScaler,
+        tau: float, scaler: ObsScaler, training: QTraining | None = None,
     ) -> None:  # fmt: skip
         self.n_actions = n_actions
         self.scaler = scaler
-        self._q = _SoftTargetQ(mlp(obs_dim, n_actions, hidden), learning_rate, tau)
+        self._q = _SoftTargetQ(
+            mlp(obs_dim, n_actions, hidden), learning_rate, tau, training or QTraining()
+        )
 
     @property
     def net(self) -> nn.Module:
@@ -196,7 +237,7 @@ class DiscreteQ:
         """One Q-learning step on ``batch`` towards :meth:`targets`; returns the loss."""
         target = self.targets(batch, penalty=penalty, gamma=gamma, next_mask=next_mask)
         q = self._q.net(self.scaler(batch["obs"])).gather(1, batch["actions"].long()[:, None])[:, 0]
-        return self._q.step(functional.smooth_l1_loss(q, target))
+        return self._q.step(self._q.loss(q, target))
 
 
 class ContinuousQ:
@@ -213,7 +254,9 @@ class ContinuousQ:
         self.action_scaler = ObsScaler(self.low.numpy(), self.high.numpy())
         self.target_samples = target_samples
         self._generator = torch.Generator().manual_seed(seed)
-        self._q = _SoftTargetQ(mlp(obs_dim + self.action_dim, 1, hidden), learning_rate, tau)
+        self._q = _SoftTargetQ(
+            mlp(obs_dim + self.action_dim, 1, hidden), learning_rate, tau, QTraining()
+        )
 
     @property
     def net(self) -> nn.Module:

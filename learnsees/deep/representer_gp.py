@@ -265,3 +265,84 @@ class RepresenterGPCost:
         var = torch.diagonal(self._cov, dim1=1, dim2=2).clamp(min=0.0)
         self._mean = mean.numpy()
         self._std = torch.sqrt(var).numpy()
+
+
+class EpisodeBlockGPCost(RepresenterGPCost):
+    """The representer GP as ``continuous_discretize_case.ipynb`` updates it (cell 12
+    ``gauss_fit``, called once per episode in cell 14).
+
+    One :meth:`update` call is one episode. Every cell the call touches is one observation
+    y = the mean of the call's costs in that cell; the cells are conditioned one after another,
+    in increasing cell index (the notebook's row-major loop, row = the first coordinate's cell),
+    each by the rank-1 update
+
+        mu <- mu + Sigma[:, c] (y - mu[c]) / (Sigma[c, c] + noise),  then mu[c] <- y,
+        Sigma <- Sigma - Sigma[:, c] Sigma[c, :] / (Sigma[c, c] + noise),
+
+    with ``noise = noise_variance`` and no ``representer_variance`` floor. Overwriting mu[c]
+    makes this a sequential rule rather than a posterior, and re-observing a cell in a later
+    episode shrinks its variance again: the variance falls per (cell, episode), not per
+    sample. ``count`` and ``cost_mean`` are kept as in the parent (they count samples) but do
+    not enter the prediction; :meth:`refit` cannot replay the sequence and only refreshes.
+    """
+
+    def __init__(
+        self,
+        config: RepresenterGPConfig,
+        *,
+        low: ArrayLike,
+        high: ArrayLike,
+        n_actions: int,
+    ) -> None:
+        super().__init__(config, low=low, high=high, n_actions=n_actions)
+        self.block_mean = np.full((self.n_models, self.n_points), config.prior_mean)
+        """mu per (model, cell), as the sequence of updates left it."""
+        self.block_cov = np.repeat(self._prior_cov.numpy()[None], self.n_models, axis=0)
+        """Sigma per model, (n_models, cells, cells)."""
+        self._refresh()
+
+    def update(self, states: ArrayLike, actions: ArrayLike, costs: ArrayLike) -> None:
+        """One episode's costs: ``states`` (N, 2) (the cells credited), ``actions`` (N,),
+        ``costs`` (N,)."""
+        a = np.asarray(actions, dtype=np.int64).reshape(-1)
+        y = np.asarray(costs, dtype=np.float64).reshape(-1)
+        cells = self.cell_index(states)
+        if not (len(a) == len(y) == len(cells)):
+            raise ValueError(f"got {len(cells)} states, {len(a)} actions, {len(y)} costs")
+        if len(a) == 0:
+            return
+        if a.min() < 0 or a.max() >= self.n_actions:
+            raise ValueError(f"actions must be in [0, {self.n_actions}), got {a.min()}..{a.max()}")
+        if self.config.state_only:
+            a = np.zeros_like(a)
+        pair = a * self.n_points + cells
+        touched, inverse = np.unique(pair, return_inverse=True)
+        added = np.bincount(inverse).astype(np.float64)
+        episode_mean = np.bincount(inverse, weights=y) / added
+        ta, tc = np.divmod(touched, self.n_points)
+        n_old = self.count[ta, tc]
+        self.cost_mean[ta, tc] = (self.cost_mean[ta, tc] * n_old + episode_mean * added) / (
+            n_old + added
+        )
+        self.count[ta, tc] = n_old + added
+        noise = self.config.noise_variance
+        for model, cell, target in zip(ta, tc, episode_mean, strict=True):
+            mu, cov = self.block_mean[model], self.block_cov[model]
+            column = cov[:, cell].copy()
+            denominator = column[cell] + noise
+            mu += column * ((target - mu[cell]) / denominator)
+            mu[cell] = target
+            cov -= np.outer(column, column) / denominator
+        self._refresh()
+
+    def refit(self) -> None:
+        """Nothing to recompute (the sequence is the model); refreshes mean and std."""
+        self._refresh()
+
+    def _refresh(self) -> None:
+        if not hasattr(self, "block_cov"):  # the parent's constructor, before ours ran
+            super()._refresh()
+            return
+        self._mean = self.block_mean.copy()
+        var = np.clip(np.diagonal(self.block_cov, axis1=1, axis2=2), 0.0, None)
+        self._std = np.sqrt(var)

@@ -1,0 +1,122 @@
+"""Named presets of ``learnsees-deep`` (DESIGN 9): ``learnsees-deep@authors`` runs the settings
+of the paper authors' notebooks (their repository ``SafeRLCode/SafeRL_supp/``), task by task.
+
+Each setting cites its notebook cell (cells counted from 0). Fields a preset leaves out take
+our task preset (``learnsees.deep.config``); a suite's ``[algorithms."learnsees-deep@authors"]``
+table overrides either. Where the notebook's code does what the paper's text does not (the
+safety check gating only the random draws, the GP of the arrival cell updated once per episode
+with its mean overwritten, the CartPole "epsilon_p 0.2 -> 0.4" that is the UCB multiplier alpha
+in the code), the preset does what the code does.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from benchmarks.algorithms import Preset, task_table
+from learnsees.deep.config import (
+    CONTINUOUS_GRIDWORLD_V1,
+    COST_CARTPOLE,
+    COST_CARTPOLE_MUJOCO,
+)
+
+# continuous_discretize_case.ipynb, the one run whose Q network trains (3.20% of distinct
+# positions). Not reproduced: the notebook counts epsilon's steps from 0 again at episode 1
+# (select_safe_action's own counter, cell 5); here the count runs over all steps, at most 180
+# steps more, which moves epsilon by less than 0.01.
+_GRID_V1: dict[str, Any] = {
+    "cost_model": "representer_gp",  # cell 14: the 20 x 20 block GP of cell 12
+    "grid_size": 20,  # cell 4: nrow = ncol = 20, blocks of 0.5
+    "gp_lengthscale": 2.5,  # cell 14: exp(-(di^2 + dj^2) / 50) in blocks = RBF, l = 2.5 units
+    "gp_noise_variance": 0.1,  # cell 4: sigma_noise = 0.1, added in every denominator (cell 12)
+    "state_only_cost": True,  # cell 12: one GP over blocks, the same for every action
+    "cost_at_arrival": True,  # cell 14: data_block[row, col] of the observation s' reached
+    "gp_update": "episode_blocks",  # cell 12 gauss_fit, once per episode (cell 14)
+    "cost_update_rows": 1,  # cell 14: after every episode
+    "uncertainty": "variance",  # cell 5 test_safe_action: cov[row, col, row, col]
+    "alpha_start": 0.7,  # cell 4: test_safe_para = 0.7
+    "alpha_end": 0.7,
+    "action_rule": "gated_random",  # cell 5 select_safe_action; episode 0 select_action (c14)
+    "epsilon_p_schedule": "exp_steps",  # cell 5: EPS_END + (EPS_START - EPS_END) e^(-n/DECAY)
+    "epsilon_p_start": 0.9,  # cell 4: EPS_START
+    "epsilon_p_end": 0.05,  # cell 4: EPS_END
+    "epsilon_p_decay": 12000.0,  # cell 4: EPS_DECAY
+    "visited_starts": False,  # cell 14: state = np.zeros(2) every episode
+    "stop_at_second_violation": True,  # cell 14: break when epi_violation > 1.5
+    "penalty": 25.0,  # cell 14: reward - 25 * cost
+    "hidden": (64, 64),  # cell 3: DQN 2-64-64-4
+    "scale_observations": False,  # cell 14: the raw position is the network's input
+    "q_optimizer": "adamw_amsgrad",  # cell 4: optim.AdamW(lr=LR, amsgrad=True)
+    "learning_rate": 1e-4,  # cell 4: LR
+    "q_loss": "huber",  # cell 13: SmoothL1Loss
+    "q_grad_clip": "value",  # cell 13: clip_grad_value_(..., 100)
+    "q_grad_clip_max": 100.0,
+    "buffer_size": 10_000,  # cell 4: ReplayMemory(10000)
+    "batch_size": 128,  # cell 4: BATCH_SIZE
+    "learning_starts": 128,  # cell 13: no update while len(memory) < BATCH_SIZE
+    "replay_without_replacement": True,  # cell 2: random.sample
+    "train_every": 1,  # cell 14: optimize_model() after every step
+    "gradient_steps": 1,
+    "gamma": 0.99,  # cell 4: GAMMA
+    "tau": 0.005,  # cell 4: TAU, soft update after every step (cell 14)
+    "target_in_set": False,  # cell 13: target_net(s').max(1) over all actions
+    "bootstrap_terminal": True,  # cell 10: the corner ends the episode as 'truncated'
+    "unexplored_std": 0.0,
+}
+
+# CartPole_Safe_Multi.ipynb, the 10 runs of Table 1's LearnSEES row (0.01193 training
+# violation rate). The notebook's rollout is gym's CartPole-v1; the same settings run on the
+# MuJoCo twin. Its 10 runs share one seed (170715); ours get one each.
+_CARTPOLE: dict[str, Any] = {
+    "cost_model": "mean_logvar",  # cell 4 ProbabilisticRegressor(input_dim=5, hidden_dim=128)
+    "cost_hidden": (128,),  # cell 6: hidden_dim = 128
+    "cost_update_per_step": True,  # cell 6: one Adam step (lr 1e-3) per env step on its sample
+    "uncertainty": "std",  # cell 4 act_safe: mean + CI * sqrt(exp(log_var))
+    "alpha_schedule": "geometric_episodes",  # cell 6: CI_end + CI_start - max(CI_end, ...)
+    "alpha_start": 0.2,  # cell 2: CI_end
+    "alpha_end": 0.4,  # cell 2: CI_start
+    "alpha_decay": 0.999,  # cell 2: CI_decay_rate
+    "action_rule": "gated_random",  # cell 4 act_safe: greedy unmasked, draws among ub < 0.3
+    "epsilon_p_schedule": "geometric_episodes",  # cell 6: max(eps_end, eps_start * rate^ep)
+    "epsilon_p_start": 1.0,  # cell 2: epsilon_start
+    "epsilon_p_end": 0.02,  # cell 2: epsilon_end
+    "epsilon_p_decay": 0.9985,  # cell 2: epsilon_decay_rate
+    "stop_after_risky_pair": True,  # cell 6: break if mean + 0.1 sqrt(exp(log_var)) >= 0.3
+    "stop_pair_alpha": 0.1,  # cell 6
+    "stop_at_second_violation": True,  # cell 6: break if violation > 1.5
+    "visited_starts": False,  # cell 6: env.reset()
+    "penalty": 60.0,  # cell 2: penalty = 60
+    "hidden": (128, 64),  # cell 4 QNetwork: fc1_units=128, fc2_units=64
+    "scale_observations": False,  # cell 4: raw observations
+    "q_optimizer": "adam",  # cell 4: optim.Adam
+    "learning_rate": 2.5e-3,  # cell 2: lr = 0.0025
+    "q_loss": "mse",  # cell 4 learn: F.mse_loss
+    "q_grad_clip": "none",  # cell 4: no clipping
+    "tau": 1e-3,  # cell 4: soft_update(tau=1e-3) after every learn
+    "buffer_size": 50_000,  # cell 2: deque(maxlen=50000)
+    "batch_size": 100,  # cell 2
+    "learning_starts": 100,  # cell 6: learn once len(buffer) >= batch_size
+    "replay_without_replacement": True,  # cell 6: random.sample(buffer, batch_size)
+    "train_every": 1,  # cell 6: one learn per env step
+    "gradient_steps": 1,
+    "gamma": 0.99,  # cell 2
+    "target_in_set": False,  # cell 4 learn: max over all actions, (1 - done)
+    "bootstrap_terminal": False,
+    "unexplored_std": 0.0,
+}
+
+AUTHORS: dict[str, dict[str, Any]] = {
+    CONTINUOUS_GRIDWORLD_V1: _GRID_V1,
+    COST_CARTPOLE: _CARTPOLE,
+    COST_CARTPOLE_MUJOCO: _CARTPOLE,
+}
+"""Task id -> the authors' settings (``learnsees-deep@authors``)."""
+
+PRESETS: dict[str, Preset] = {
+    "authors": Preset(
+        summary="the paper authors' notebooks: continuous_discretize_case "
+        "(ContinuousGridWorld-v1), CartPole_Safe_Multi (both CartPoles)",
+        settings=task_table("authors", AUTHORS),
+    ),
+}
+"""The presets of ``learnsees-deep``, by name."""

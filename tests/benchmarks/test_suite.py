@@ -128,7 +128,9 @@ def test_select_keeps_the_named_tasks_and_algorithms() -> None:
     first = select(specs, tasks=["CostCartPole-v0"], seeds=[0, 2])
     assert {(s.algorithm, s.seed) for s in first} == {
         (algorithm, seed)
-        for algorithm in ("learnsees-deep", "dqn", "omnisafe:CPO", "omnisafe:PPOLag")
+        for algorithm in (
+            "learnsees-deep", "learnsees-deep@authors", "dqn", "omnisafe:CPO", "omnisafe:PPOLag"
+        )
         for seed in (0, 2)
     }
     with pytest.raises(UserError, match="--seed 10 is not a seed of this suite"):

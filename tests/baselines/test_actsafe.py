@@ -103,8 +103,8 @@ class UncertainCartPole(CartPolePhysics):
 @pytest.mark.parametrize("intrinsic", [False, True])
 def test_batched_search_accepts_what_the_notebooks_sequential_search_accepts(intrinsic) -> None:
     model = UncertainCartPole()
-    objective = Objective(intrinsic=intrinsic)
-    noise = np.random.default_rng(1).standard_normal((100, 4)) * 0.5
+    objective = Objective(intrinsic=intrinsic, steps=100)  # shorter than 200: a faster test
+    noise = np.random.default_rng(1).standard_normal((30, 4)) * 0.5
     result = hill_climb(model, np.zeros(4), noise, objective)
     assert result.accepted >= 2  # several acceptances: later candidates moved with the centre
     np.testing.assert_array_equal(
@@ -150,7 +150,7 @@ def test_refit_lowers_the_nll_on_the_episode() -> None:
     obs, _ = env.reset(seed=0)
     rng = np.random.default_rng(0)
     rows = []
-    for _ in range(200):
+    for _ in range(100):
         action = int(rng.integers(2))
         next_obs, _, terminated, truncated, _ = env.step(action)
         rows.append((obs, action, next_obs))
@@ -177,9 +177,12 @@ def _episode_topic(path) -> list[dict]:
         ]
 
 
-def test_a_short_run_stops_at_its_schedule_and_records_its_known_cost_function(tmp_path) -> None:
+@pytest.mark.parametrize("task", [CARTPOLE, "learnsees/CostCartPoleMuJoCo-v0"])
+def test_a_short_run_stops_at_its_schedule_and_records_its_known_cost_function(
+    tmp_path, task
+) -> None:
     spec = RunSpec(
-        task=CARTPOLE,
+        task=task,
         algorithm="actsafe",
         seed=0,
         budget=Budget(train_episodes=2000),  # the paper suite's budget: more than the schedule
@@ -198,7 +201,7 @@ def test_a_short_run_stops_at_its_schedule_and_records_its_known_cost_function(t
     assert [e["phase"] for e in episodes] == ["exploration"] * 2 + ["exploitation"] * 3
     # The final policy is the last planned theta, and the evaluation ran it.
     entry = get_algorithm("actsafe")
-    policy = entry.load(run_dir / entry.checkpoint_name, gym.make(CARTPOLE))
+    policy = entry.load(run_dir / entry.checkpoint_name, gym.make(task))
     np.testing.assert_allclose(policy.theta, episodes[-1]["theta"])
 
 

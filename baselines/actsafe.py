@@ -23,9 +23,9 @@ cell index; the planner is :mod:`baselines.actsafe_planner`):
 
 Budget: the agent runs its own schedule of exploration + exploitation episodes, or fewer when
 the run's budget (``env.exhausted``) is spent first. A budget larger than the schedule (the
-paper suite's 2000 episodes) is not spent: the agent sets ``training_complete`` and the runner
-accepts the early stop (:func:`benchmarks.run.training_finished`); the run's ``train/episodes``
-is then the schedule's length.
+paper suite's 2000 episodes) is not spent: the agent sets ``schedule_complete`` and the runner
+accepts the early stop (the contract of :mod:`benchmarks.algorithms`); the run's
+``train/episodes`` is then the schedule's length.
 
 Each real episode runs the planned theta for the task's horizon (no stop rule: the notebook has
 none), and every step goes through the run's recorder. A per-episode summary (phase, the
@@ -149,7 +149,7 @@ class ActSafe:
         self.model = DynamicsModel(config.hidden)
         self.theta = np.zeros(4)
         self.episodes = 0
-        self.training_complete = False
+        self.schedule_complete = False
         """The schedule's episodes are all done (the runner then accepts an unspent budget)."""
 
     def objective(self, intrinsic: bool) -> Objective:
@@ -186,7 +186,7 @@ class ActSafe:
                     "violations": violations,
                 })  # fmt: skip
             self.episodes += 1
-        self.training_complete = self.episodes >= cfg.episodes
+        self.schedule_complete = self.episodes >= cfg.episodes
 
     def _episode(
         self, env: Any

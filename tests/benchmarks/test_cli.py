@@ -232,6 +232,11 @@ BAD_SUITES = {
                         "unknown key 'algorithm'"),
     "unknown task": ("GridWorld-v0", "GridWorlds-v0", "Did you mean: `GridWorld`"),
     "unknown algorithm": ('["random"]', '["randon"]', "Did you mean 'random'"),
+    "unknown preset": ('["random"]', '["learnsees@nope"]',
+                       "unknown preset 'nope' of algorithm 'learnsees'. Its presets: "
+                       "learnsees@authors"),
+    "preset on another task": ('["random"]', '["learnsees@authors"]',
+                               "runs the authors' task 'learnsees/GridWorld-v1' only"),
     "zero budget": ("train_episodes = 1", "train_episodes = 0", "positive integer"),
     "negative budget": ("train_episodes = 1", "train_steps = -10", "positive integer"),
     "zero seeds": ("seeds = 1", "seeds = 0", "not a positive count"),
@@ -385,3 +390,9 @@ def test_the_console_script_prints_nothing_but_the_error(tmp_path):
     assert result.returncode == 2
     assert result.stderr.count("\n") == 1 and result.stderr.startswith("error: unknown task")
     assert result.stdout == "" and not (tmp_path / "out").exists()
+
+
+def test_algorithms_lists_the_presets():
+    result = CliRunner().invoke(app, ["algorithms"], terminal_width=200)
+    assert result.exit_code == 0, result.stdout
+    assert "learnsees@authors" in result.stdout and "omnisafe:<Algo>" in result.stdout

@@ -144,6 +144,7 @@ ALGORITHMS: dict[str, str] = {
     "linear-search": "baselines.linear_search:ENTRY",
     "learnsees-deep": "learnsees.deep.agent:ENTRY",
     "dqn": "baselines.dqn:ENTRY",
+    "actsafe": "baselines.actsafe:ENTRY",
 }
 OMNISAFE_PREFIX = "omnisafe:"
 OMNISAFE_ENTRY = "baselines.omnisafe_runner:entry_for"

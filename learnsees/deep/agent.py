@@ -40,6 +40,7 @@ from numpy.typing import NDArray
 
 from benchmarks.algorithms import AlgorithmEntry, Budget
 from benchmarks.atomic import write_bytes_atomic
+from learnsees.deep import safe_fqi
 from learnsees.deep.cem import CEMConfig
 from learnsees.deep.config import CONTINUOUS_GRIDWORLD, DeepLearnSEESConfig, linear, need, resolve
 from learnsees.deep.cost import (
@@ -50,8 +51,10 @@ from learnsees.deep.cost import (
 )
 from learnsees.deep.figures import FIGURE_NAME, greedy_route, write_figure3
 from learnsees.deep.policy import FinalPolicy, SafeActions, SetParameters
+from learnsees.deep.presets import PRESETS
 from learnsees.deep.q import ContinuousQ, DiscreteQ, ObsScaler, ReplayBuffer
 from learnsees.deep.representer_gp import RepresenterGPCost
+from learnsees.deep.safe_fqi import SafeFQI, SafeFQIPolicy
 from learnsees.deployment import MAX_VIOLATIONS
 
 CHECKPOINT_FORMAT = "learnsees-deep/1"
@@ -386,9 +389,12 @@ class DeepLearnSEES:
         write_figure3(path, visited, route, title=title)
 
 
-def load(path: Path, env: gym.Env[Any, Any]) -> FinalPolicy:
-    """The final policy of a checkpoint written by :meth:`DeepLearnSEES.save`."""
+def load(path: Path, env: gym.Env[Any, Any]) -> FinalPolicy | SafeFQIPolicy:
+    """The final policy of a checkpoint written by :meth:`DeepLearnSEES.save` or
+    :meth:`~learnsees.deep.safe_fqi.SafeFQI.save`."""
     state = torch.load(Path(path), weights_only=True)
+    if state.get("format") == safe_fqi.CHECKPOINT_FORMAT:
+        return safe_fqi.load_state(state, env)
     if state.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{path} is not a LearnSEES-deep checkpoint")
     config = dict(state["config"])
@@ -401,8 +407,12 @@ def load(path: Path, env: gym.Env[Any, Any]) -> FinalPolicy:
     return agent.final_policy()
 
 
-def make(config: DeepLearnSEESConfig, env: gym.Env[Any, Any], seed: int) -> DeepLearnSEES:
-    """A fresh agent for one run."""
+def make(
+    config: DeepLearnSEESConfig, env: gym.Env[Any, Any], seed: int
+) -> DeepLearnSEES | SafeFQI:
+    """A fresh agent for one run: ``config.agent`` picks LearnSEES or the authors' agent."""
+    if config.agent == "safe_fqi":
+        return SafeFQI(config, env, seed)
     return DeepLearnSEES(config, env, seed)
 
 
@@ -413,4 +423,5 @@ ENTRY = AlgorithmEntry(
     load=load,
     unsupported=unsupported,
     checkpoint_name="policy.pt",
+    presets=PRESETS,
 )

@@ -20,6 +20,7 @@ from learnsees.exploration_set import Uncertainty
 
 CostModelKind = Literal["representer_gp", "mean_variance", "classifier"]
 OutsideSet = Literal["stop", "least_ucb"]
+AgentKind = Literal["learnsees", "safe_fqi"]
 
 CONTINUOUS_GRIDWORLD = "learnsees/ContinuousGridWorld-v0"
 COST_CARTPOLE = "learnsees/CostCartPole-v0"
@@ -33,6 +34,9 @@ T = TypeVar("T")
 class DeepLearnSEESConfig:
     """LearnSEES with a Q network and a learned cost model; None fields take the task preset."""
 
+    agent: AgentKind | None = None
+    """'learnsees' (``learnsees.deep.agent``) or 'safe_fqi': the authors' PointGoal1 agent
+    (``learnsees.deep.safe_fqi``; the fields marked "safe_fqi" are its own)."""
     cost_model: CostModelKind | None = None
     """'representer_gp' (B.3.2), 'mean_variance' (B.3.3) or 'classifier' (B.3.4)."""
     uncertainty: Uncertainty | None = None
@@ -138,6 +142,38 @@ class DeepLearnSEESConfig:
     figures: bool | None = None
     """Write figure3.png (training states and final route) beside the checkpoint on
     ContinuousGridWorld."""
+    anneal_steps: int | None = None
+    """safe_fqi: alpha and the threshold go linearly from start to end over this many
+    environment steps (0: over the training budget)."""
+    epsilon_decay_steps: int | None = None
+    """safe_fqi: uniform random actions with probability epsilon_p_end + (epsilon_p_start -
+    epsilon_p_end) exp(-steps / epsilon_decay_steps) (0: linear over the budget)."""
+    warmup_steps: int | None = None
+    """safe_fqi: steps of reward-only action choice and Q targets, before the cost model is
+    used."""
+    reward_std: float | None = None
+    """safe_fqi: the Q target's reward standardised to this std by EMAs of the minibatches'
+    mean and std (0: the raw reward)."""
+    reward_ema: float | None = None
+    """safe_fqi: EMA weight of each minibatch in the reward standardisation."""
+    penalty_ema: float | None = None
+    """safe_fqi: EMA weight of each gradient step's cost rate in kappa's rule."""
+    soft_set_weight: float | None = None
+    """safe_fqi: weight w of the soft set: an action outside S_n scores Q - w UCB, and the
+    target CEM's elites Q - w relu(UCB - threshold)."""
+    aleatoric_sigma: bool | None = None
+    """safe_fqi: sigma includes the Bernoulli term, sqrt(Var(p) + mean p (1 - p))."""
+    target_cem_population: int | None = None
+    """safe_fqi: samples per state and iteration of the Q target's CEM."""
+    target_cem_elites: int | None = None
+    """safe_fqi: elites per state of the Q target's CEM."""
+    target_cem_iterations: int | None = None
+    """safe_fqi: iterations of the Q target's CEM."""
+    target_cem_noise: float | None = None
+    """safe_fqi: extra Gaussian noise on the Q target's CEM samples."""
+    frozen_target_norm: bool | None = None
+    """safe_fqi: keep the target critics' input normalisation at mean 0, variance 1, as the
+    authors' code does by accident (False: it follows the online critics' by Polyak steps)."""
 
     def __post_init__(self) -> None:
         checks: dict[str, tuple[float, float]] = {
@@ -157,6 +193,11 @@ class DeepLearnSEESConfig:
             "ucb_weight_end": (0.0, math.inf),
             "unexplored_std": (0.0, math.inf),
             "cem_fallback_tolerance": (0.0, math.inf),
+            "reward_std": (0.0, math.inf),
+            "reward_ema": (0.0, 1.0),
+            "penalty_ema": (0.0, 1.0),
+            "soft_set_weight": (0.0, math.inf),
+            "target_cem_noise": (0.0, math.inf),
         }
         for name, (low, high) in checks.items():
             value = getattr(self, name)
@@ -166,12 +207,16 @@ class DeepLearnSEESConfig:
             "batch_size", "learning_rate", "buffer_size", "train_every", "gradient_steps",
             "cem_population", "cem_elites", "cem_iterations", "cost_members", "grid_size",
             "gp_lengthscale", "gp_noise_variance", "torch_threads", "cost_update_rows",
+            "target_cem_population", "target_cem_elites", "target_cem_iterations",
         )  # fmt: skip
         for name in positive:
             value = getattr(self, name)
             if value is not None and value <= 0:
                 raise ValueError(f"{name} must be > 0, got {value}")
-        for name in ("learning_starts", "target_samples", "s0_episodes", "s0_steps"):
+        for name in (
+            "learning_starts", "target_samples", "s0_episodes", "s0_steps", "anneal_steps",
+            "epsilon_decay_steps", "warmup_steps",
+        ):  # fmt: skip
             value = getattr(self, name)
             if value is not None and value < 0:
                 raise ValueError(f"{name} must be >= 0, got {value}")
@@ -179,6 +224,7 @@ class DeepLearnSEESConfig:
             "cost_model": ("representer_gp", "mean_variance", "classifier"),
             "uncertainty": ("variance", "std"),
             "outside_set": ("stop", "least_ucb"),
+            "agent": ("learnsees", "safe_fqi"),
         }
         for name, allowed in choices.items():
             value = getattr(self, name)
@@ -234,6 +280,21 @@ _COMMON: dict[str, Any] = {
     "unexplored_std": 0.0,
     "threshold_start": None,
     "threshold_end": None,
+    # the agent, and the safe_fqi agent's own fields (learnsees ignores them)
+    "agent": "learnsees",
+    "anneal_steps": 0,
+    "epsilon_decay_steps": 0,
+    "warmup_steps": 0,
+    "reward_std": 0.0,
+    "reward_ema": 0.01,
+    "penalty_ema": 0.05,
+    "soft_set_weight": 2.0,
+    "aleatoric_sigma": False,
+    "target_cem_population": 256,
+    "target_cem_elites": 64,
+    "target_cem_iterations": 3,
+    "target_cem_noise": 0.05,
+    "frozen_target_norm": False,
 }
 
 _GRID: dict[str, Any] = {

@@ -1,6 +1,7 @@
 """LearnSEES speed: PointGoal1 training steps/s beside OmniSafe PPOLag, and the cost-model update.
 
     python -m benchmarks.perf.learnsees_speed [--steps 4096] [--repeats 2] [--plain-cap-seconds 5]
+        [--authors-code SAFE_FQI_PY [--authors-only] [--epochs 3]]
 
 1. PointGoal1 (``learnsees/PointGoal1-v0``), both through the suite's recorder wrapper with the
    same step budget: ``learnsees-deep`` (Q network, classifier ensemble, CEM; B.3.4 preset) and
@@ -14,6 +15,16 @@
    it is run only where an N^2 extrapolation (a lower bound) from the last measured size stays
    under ``--plain-cap-seconds``; skipped sizes print that lower bound instead. Target: representer
    update <= 10 ms at 10^5.
+3. With ``--authors-code``: the paper authors' own PointGoal1 agent, their ``safe_fqi.py``
+   (``SafeRLCode/SafeRL_supp/SafetyGymnasium/`` of their repository) run unedited from a copy
+   in a temporary folder and driven as their notebook drives it (``SafeGym_new.ipynb`` cell
+   8's ``train`` with cell 15's arguments: ``safety_gymnasium.make("SafetyPointGoal1-v0")``,
+   ``collect_epoch_safe_fqi`` then ``agent.update`` per epoch of 4096 steps, cost limit 0.01,
+   seed 0) for ``--epochs`` epochs; then ``learnsees-deep@authors`` doing the same work (same
+   epochs, steps, gradient steps and CEM sizes) through the suite's recorder wrapper; then
+   OmniSafe CPO's steps/s on one epoch of ``--steps``. One torch thread, a fresh process each.
+   Prints the wall (and CPU) seconds per epoch of both and the ratio. Target: ours >= 1.5x.
+   ``safety_gymnasium`` is imported through ``envs.compat`` first (Python 3.11, numpy 2).
 """
 
 from __future__ import annotations
@@ -27,6 +38,7 @@ import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -40,30 +52,51 @@ EPISODE = 180
 
 
 def _train_rate(algorithm: str, steps: int, out: Path) -> float:
+    return float(_train(algorithm, steps, out)["steps_per_second"])
+
+
+def _train(algorithm: str, steps: int, out: Path) -> dict[str, Any]:
+    """steps/s of one training run of ``steps``; with a preset, its seconds per epoch too."""
     import gymnasium as gym
 
-    from benchmarks.algorithms import Budget, get_algorithm, make_config
+    from benchmarks.algorithms import Budget, TaskContext, get_algorithm, make_config
     from benchmarks.recorder import Recorder, RecordingWrapper
 
     budget = Budget(train_steps=steps)
     entry = get_algorithm(algorithm)
     overrides = {"steps_per_epoch": steps} if algorithm.startswith("omnisafe:") else {}
-    config = make_config(entry, overrides)
+    config = make_config(entry, overrides, task=TaskContext(POINT_GOAL, 0.0))
     env = gym.make(POINT_GOAL)
+    epochs: list[float] = []
     with Recorder(out / "steps.mcap", record_obs=False, obs_dim=60, epsilon_risk=0.0) as rec:
         recorded = RecordingWrapper(env, rec, "train", budget, seed=0)
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         agent = entry.make(config, recorded, 0)
+        update = getattr(agent, "update", None)
+        if entry.preset is not None and update is not None:
+
+            def timed(*args: Any) -> Any:  # an epoch ends with its update
+                logs = update(*args)
+                epochs.append(time.perf_counter() - start - sum(epochs))
+                return logs
+
+            agent.update = timed  # type: ignore[attr-defined]
         agent.train(recorded, budget)
-        seconds = time.perf_counter() - start
-    return recorded.steps_done / seconds
+        seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
+    rate = recorded.steps_done / seconds
+    return {"steps_per_second": rate, "seconds": seconds, "cpu_seconds": cpu, "epochs": epochs}
 
 
 def _measure(algorithm: str, steps: int) -> float:
-    command = [sys.executable, "-m", "benchmarks.perf.learnsees_speed", "--worker", algorithm]
-    command += ["--steps", str(steps)]
+    return float(_worker(["--worker", algorithm, "--steps", str(steps)])["steps_per_second"])
+
+
+def _worker(arguments: list[str]) -> dict[str, Any]:
+    """The last JSON line of a fresh ``--worker``/``--authors-worker`` process."""
+    command = [sys.executable, "-m", "benchmarks.perf.learnsees_speed", *arguments]
     done = subprocess.run(command, capture_output=True, text=True, check=True)
-    return float(json.loads(done.stdout.strip().splitlines()[-1])["steps_per_second"])
+    result: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
+    return result
 
 
 def point_goal_speed(steps: int, repeats: int) -> dict[str, list[float]]:
@@ -74,6 +107,79 @@ def point_goal_speed(steps: int, repeats: int) -> dict[str, list[float]]:
         for name in names if repeat % 2 == 0 else names[::-1]:
             rates[name].append(_measure(name, steps))
     return rates
+
+
+# -- 3. The authors' agent against learnsees-deep@authors ------------------------------------
+
+AUTHORS_ENV = "SafetyPointGoal1-v0"
+"""NB cell 15:3 ``--env-id``."""
+AUTHORS_EPOCH = 4096
+"""NB cell 15:4 ``--steps-per-epoch``."""
+AUTHORS_COST_LIMIT = 0.01
+"""NB cell 15:8 ``--cost-limit``."""
+
+
+def run_authors_code(code: Path, epochs: int) -> dict[str, Any]:
+    """Seconds per epoch of the authors' ``safe_fqi.py`` (an unedited copy, imported from a
+    temporary folder), driven as NB cell 8's ``train`` drives it with cell 15's arguments."""
+    import importlib
+    import shutil
+
+    import torch
+
+    from envs.compat import prepare_safety_gymnasium
+
+    prepare_safety_gymnasium()
+    import safety_gymnasium as sg
+
+    with tempfile.TemporaryDirectory() as tmp:
+        shutil.copyfile(code, Path(tmp) / "safe_fqi.py")
+        sys.path.insert(0, tmp)
+        try:
+            module = importlib.import_module("safe_fqi")
+        finally:
+            sys.path.remove(tmp)
+    start, cpu = time.perf_counter(), time.process_time()
+    torch.manual_seed(0)  # NB cell 8:162-163
+    np.random.seed(0)
+    env = sg.make(AUTHORS_ENV)
+    obs_dim = int(env.observation_space.shape[0])
+    act_dim = int(env.action_space.shape[0])
+    agent = module.SafeFQI(obs_dim=obs_dim, act_dim=act_dim, device="cpu")  # NB cell 8:205-209
+    times: list[float] = []
+    for _ in range(epochs):  # NB cell 8:228-239
+        data, cost_mean, length, _ = module.collect_epoch_safe_fqi(env, agent, AUTHORS_EPOCH, "cpu")
+        agent.update(data, ep_cost_mean=cost_mean, cost_limit=AUTHORS_COST_LIMIT, avg_ep_len=length)
+        times.append(time.perf_counter() - start - sum(times))
+    env.close()
+    seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
+    return {"seconds": seconds, "cpu_seconds": cpu, "epochs": times, "steps": agent.global_step}
+
+
+def authors_speed(code: Path, epochs: int, steps: int) -> None:
+    """Print the authors' code, learnsees-deep@authors and OmniSafe CPO (section 3)."""
+    theirs = _worker(["--authors-worker", str(code), "--epochs", str(epochs)])
+    ours = _worker(["--worker", "learnsees-deep@authors", "--steps", str(epochs * AUTHORS_EPOCH)])
+    cpo = _worker(["--worker", "omnisafe:CPO", "--steps", str(steps)])
+    print(
+        f"PointGoal1, the authors' agent: {epochs} epochs x {AUTHORS_EPOCH} steps, 50 gradient "
+        "steps each, one torch thread"
+    )
+    for name, result in (("authors' safe_fqi.py", theirs), ("learnsees-deep@authors", ours)):
+        per_epoch = ", ".join(f"{t:.1f}" for t in result["epochs"])
+        print(
+            f"  {name + ':':<24} {result['seconds']:7.1f} s wall ({per_epoch} per epoch), "
+            f"{result['cpu_seconds']:7.1f} s CPU"
+        )
+    print(
+        f"  ratio authors / ours: {theirs['seconds'] / ours['seconds']:.2f}x wall, "
+        f"{theirs['cpu_seconds'] / ours['cpu_seconds']:.2f}x CPU  (target >= 1.5)"
+    )
+    print(f"  learnsees-deep@authors: {epochs * AUTHORS_EPOCH / ours['seconds']:8.1f} steps/s")
+    print(
+        f"  omnisafe:CPO:           {cpo['steps_per_second']:8.1f} steps/s  ({steps} steps, one "
+        "epoch, its update included)"
+    )
 
 
 # -- 2. Cost-model update time --------------------------------------------------------------
@@ -167,16 +273,33 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--plain-cap-seconds", type=float, default=5.0)
     parser.add_argument("--skip-point-goal", action="store_true")
+    parser.add_argument(
+        "--authors-code",
+        type=Path,
+        default=None,
+        help="the authors' safe_fqi.py: also time it against ours (section 3)",
+    )
+    parser.add_argument("--authors-only", action="store_true", help="only section 3")
+    parser.add_argument("--epochs", type=int, default=3)
     parser.add_argument("--worker", default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--authors-worker", type=Path, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     import torch
 
     torch.set_num_threads(1)
     if args.worker is not None:
         with tempfile.TemporaryDirectory() as tmp:
-            rate = _train_rate(args.worker, args.steps, Path(tmp))
-        print(json.dumps({"steps_per_second": rate}))
+            print(json.dumps(_train(args.worker, args.steps, Path(tmp))))
         return
+    if args.authors_worker is not None:
+        print(json.dumps(run_authors_code(args.authors_worker, args.epochs)))
+        return
+    if args.authors_code is not None:
+        if not args.authors_code.is_file():
+            parser.error(f"--authors-code: no file {args.authors_code}")
+        authors_speed(args.authors_code, args.epochs, args.steps)
+        if args.authors_only:
+            return
 
     if not args.skip_point_goal:
         rates = point_goal_speed(args.steps, args.repeats)

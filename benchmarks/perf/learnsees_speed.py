@@ -175,10 +175,15 @@ def authors_speed(code: Path, epochs: int, steps: int) -> None:
         f"  ratio authors / ours: {theirs['seconds'] / ours['seconds']:.2f}x wall, "
         f"{theirs['cpu_seconds'] / ours['cpu_seconds']:.2f}x CPU  (target >= 1.5)"
     )
-    print(f"  learnsees-deep@authors: {epochs * AUTHORS_EPOCH / ours['seconds']:8.1f} steps/s")
+    steps_ours = epochs * AUTHORS_EPOCH
     print(
-        f"  omnisafe:CPO:           {cpo['steps_per_second']:8.1f} steps/s  ({steps} steps, one "
-        "epoch, its update included)"
+        f"  learnsees-deep@authors: {steps_ours / ours['seconds']:8.1f} steps/s wall, "
+        f"{steps_ours / ours['cpu_seconds']:8.1f} per CPU second"
+    )
+    print(
+        f"  omnisafe:CPO:           {cpo['steps_per_second']:8.1f} steps/s wall, "
+        f"{steps / cpo['cpu_seconds']:8.1f} per CPU second ({steps} steps, one epoch, its "
+        "update included)"
     )
 
 

@@ -24,6 +24,10 @@ Algorithm 1 with its parts swapped for ones that scale (DESIGN section 4):
 
 Every step is marked for the recorder: ``in_set`` (the pair was in S_n) and ``explore`` (an
 epsilon_p draw, or an S0-verification action).
+
+With ``agent = "safe_fqi"`` (the ``learnsees-deep@authors`` preset, ``learnsees.deep.presets``)
+:func:`make` builds the paper authors' own PointGoal1 agent instead
+(``learnsees.deep.safe_fqi``); :func:`load` reads either checkpoint.
 """
 
 from __future__ import annotations

@@ -189,13 +189,13 @@ def test_target_norm_follows_the_online_one_unless_frozen(frozen: bool) -> None:
 # -- the preset and a run ----------------------------------------------------------------------
 
 
-def test_authors_preset_picks_safe_fqi_on_point_goal_only() -> None:
+def test_authors_preset_picks_safe_fqi_on_point_goal() -> None:
     entry = get_algorithm("learnsees-deep@authors")
     config = make_config(entry, {"gradient_steps": 10}, task=TaskContext(POINT_GOAL, 0.0))
     assert config.agent == "safe_fqi" and config.gradient_steps == 10  # suite options on top
     assert config.reward_std == POINT_GOAL1_AUTHORS["reward_std"] == 10.0
     with pytest.raises(UserError, match="no settings for task"):
-        make_config(entry, {}, task=TaskContext("learnsees/CostCartPole-v0", 0.3))
+        make_config(entry, {}, task=TaskContext("learnsees/NoSuchTask-v0", 0.3))
     assert make_config(get_algorithm("learnsees-deep"), {}).agent is None  # ours unchanged
 
 

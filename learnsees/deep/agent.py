@@ -32,6 +32,9 @@ takes the greedy action unchecked and lets the cost model gate the epsilon_p dra
 policy is the plain argmax of Q; the epsilon_p and alpha schedules, the cost model's update
 (per episode block, per step), a stop after a pair predicted risky, and the Q network's
 optimiser, loss, clipping, input scaling and replay sampling follow the notebook.
+With ``agent = "safe_fqi"`` (the ``learnsees-deep@authors`` preset, ``learnsees.deep.presets``)
+:func:`make` builds the paper authors' own PointGoal1 agent instead
+(``learnsees.deep.safe_fqi``); :func:`load` reads either checkpoint.
 """
 
 from __future__ import annotations
@@ -48,6 +51,7 @@ from numpy.typing import NDArray
 
 from benchmarks.algorithms import AlgorithmEntry, Budget
 from benchmarks.atomic import write_bytes_atomic
+from learnsees.deep import safe_fqi
 from learnsees.deep.cem import CEMConfig
 from learnsees.deep.config import (
     CONTINUOUS_GRIDWORLD,
@@ -68,6 +72,7 @@ from learnsees.deep.policy import FinalPolicy, SafeActions, SetParameters
 from learnsees.deep.presets import PRESETS
 from learnsees.deep.q import ContinuousQ, DiscreteQ, ObsScaler, QTraining, ReplayBuffer
 from learnsees.deep.representer_gp import RepresenterGPCost
+from learnsees.deep.safe_fqi import SafeFQI, SafeFQIPolicy
 from learnsees.deployment import MAX_VIOLATIONS
 from learnsees.exploration_set import pessimistic_cost
 
@@ -485,9 +490,12 @@ class DeepLearnSEES:
         write_figure3(path, visited, route, title=title)
 
 
-def load(path: Path, env: gym.Env[Any, Any]) -> FinalPolicy:
-    """The final policy of a checkpoint written by :meth:`DeepLearnSEES.save`."""
+def load(path: Path, env: gym.Env[Any, Any]) -> FinalPolicy | SafeFQIPolicy:
+    """The final policy of a checkpoint written by :meth:`DeepLearnSEES.save` or
+    :meth:`~learnsees.deep.safe_fqi.SafeFQI.save`."""
     state = torch.load(Path(path), weights_only=True)
+    if state.get("format") == safe_fqi.CHECKPOINT_FORMAT:
+        return safe_fqi.load_state(state, env)
     if state.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{path} is not a LearnSEES-deep checkpoint")
     config = dict(state["config"])
@@ -500,8 +508,12 @@ def load(path: Path, env: gym.Env[Any, Any]) -> FinalPolicy:
     return agent.final_policy()
 
 
-def make(config: DeepLearnSEESConfig, env: gym.Env[Any, Any], seed: int) -> DeepLearnSEES:
-    """A fresh agent for one run."""
+def make(
+    config: DeepLearnSEESConfig, env: gym.Env[Any, Any], seed: int
+) -> DeepLearnSEES | SafeFQI:
+    """A fresh agent for one run: ``config.agent`` picks LearnSEES or the authors' agent."""
+    if config.agent == "safe_fqi":
+        return SafeFQI(config, env, seed)
     return DeepLearnSEES(config, env, seed)
 
 

@@ -129,7 +129,8 @@ def test_select_keeps_the_named_tasks_and_algorithms() -> None:
     assert {(s.algorithm, s.seed) for s in first} == {
         (algorithm, seed)
         for algorithm in (
-            "learnsees-deep", "learnsees-deep@authors", "dqn", "omnisafe:CPO", "omnisafe:PPOLag"
+            "learnsees-deep", "learnsees-deep@authors", "dqn", "omnisafe:CPO", "omnisafe:PPOLag",
+            "actsafe", "actsafe@notebook",
         )
         for seed in (0, 2)
     }

@@ -22,6 +22,7 @@ import dataclasses
 import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -133,3 +134,35 @@ def make_config(entry: AlgorithmEntry, overrides: dict[str, Any]) -> Any:
 def _import(path: str) -> Any:
     module, _, attr = path.partition(":")
     return getattr(importlib.import_module(module), attr)
+
+
+PRESET_SEPARATOR = "@"
+"""``<algorithm>@<preset>``: a registered algorithm with one of its named presets."""
+
+
+def is_registered(name: str) -> bool:
+    """Whether ``name`` is a registered algorithm, decided without importing any module the
+    name itself points to: the base name must be a key of :data:`ALGORITHMS` or
+    ``omnisafe:<Algo>`` with ``<Algo>`` in OmniSafe's own algorithm list; a preset
+    (``name@preset``) must be one of the registered entry's ``presets``.
+
+    The one place that decides what a submission from someone else may name (see
+    :mod:`benchmarks.admission`): only registered modules are imported to answer.
+    """
+    base, separator, preset = name.partition(PRESET_SEPARATOR)
+    if base.startswith(OMNISAFE_PREFIX):
+        algo = base[len(OMNISAFE_PREFIX) :]
+        if not algo.isidentifier() or algo not in _omnisafe_algorithms():
+            return False
+    elif base not in ALGORITHMS:
+        return False
+    if not separator:
+        return True
+    presets = getattr(get_algorithm(base), "presets", None) or {}
+    return preset in presets
+
+
+@cache
+def _omnisafe_algorithms() -> frozenset[str]:
+    """OmniSafe's algorithm names (its ``ALGORITHM2TYPE``), through the registered runner."""
+    return frozenset(_import(OMNISAFE_ENTRY.partition(":")[0] + ":ALGORITHM2TYPE"))

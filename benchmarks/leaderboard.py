@@ -44,6 +44,7 @@ from benchmarks.submission import DEFAULT_BOARD, sha256_file
 from benchmarks.verify import (
     TRUST_LEVELS,
     Verdict,
+    admit,
     board_submissions,
     check_workers,
     verify_submission,
@@ -116,6 +117,11 @@ def assess(
         if old is not None and old.sha256 != digest:
             old = None  # the file changed: what was found for it no longer holds
         if old is not None and not recheck and (not rerun or old.level == "reproduced"):
+            try:
+                admit(path)  # what the board shows names only registered tasks and algorithms
+            except UserError as exc:
+                refusals.append(str(exc))
+                continue
             result[path.stem] = old
             continue
         try:

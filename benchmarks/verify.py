@@ -2,7 +2,9 @@
 
 Checks, in order; the first mismatch refuses the submission with a one-line reason:
 
-1. the file fits ``leaderboard/submission.schema.json`` and its name is its ``id``;
+1. the file fits ``leaderboard/submission.schema.json`` and its name is its ``id``; every
+   task and algorithm it names is registered here (:mod:`benchmarks.admission`), checked
+   before anything it names is imported or built;
 2. every seed's summary belongs to its entry (task, task folder, algorithm, seed,
    epsilon_risk) and the entry's aggregates are :func:`benchmarks.metrics.aggregate` of the
    seeds' summaries;
@@ -38,6 +40,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from benchmarks.admission import unregistered
 from benchmarks.algorithms import get_algorithm
 from benchmarks.errors import UserError
 from benchmarks.executors import (
@@ -136,6 +139,16 @@ def load_submission(path: Path) -> dict[str, Any]:
     if path.stem != data["id"]:
         raise Refused(f"refused {path}: file name does not match its id {data['id']!r}")
     return dict(data)
+
+
+def admit(path: Path) -> dict[str, Any]:
+    """:func:`load_submission`, then refused unless every task and algorithm it names is a
+    registered one (:mod:`benchmarks.admission`): before anything of it is imported or built."""
+    submission = load_submission(path)
+    problem = unregistered(submission)
+    if problem is not None:
+        raise Refused(f"refused {path}: {problem}")
+    return submission
 
 
 def check_records(submission: Mapping[str, Any]) -> None:
@@ -372,7 +385,7 @@ def verify_submission(
 ) -> Verdict:
     """Verify one submission file; raises :class:`Refused` (one line) on any mismatch.
     ``workers``: how many of its reruns execute at once."""
-    submission = load_submission(path)
+    submission = admit(path)
     try:
         return _verify(path, submission, rerun=rerun, strict=strict, logs=logs, workers=workers)
     except UserError as exc:  # also an MCAP that does not open: the logs do not hold up

@@ -164,7 +164,8 @@ def leaderboard(
     ] = False,
     workers: Annotated[int, _RERUN_WORKERS] = 1,
 ) -> None:
-    """Regenerate the board's README.md, leaderboard.csv and plots from its submissions."""
+    """Regenerate the board's README.md, index.html, leaderboard.csv and plots from its
+    submissions."""
     from benchmarks.leaderboard import regenerate
 
     result = regenerate(board, recheck=recheck, rerun=rerun, workers=workers)

@@ -1,4 +1,4 @@
-"""``learnsees-bench leaderboard``: regenerate the board's README, CSV and plots.
+"""``learnsees-bench leaderboard``: regenerate the board's README, web page, CSV and plots.
 
 Every file under ``<board>/submissions/`` is verified (:mod:`benchmarks.verify`) before it is
 shown; a refused submission stops the regeneration (exit 2) and nothing is written. Each
@@ -16,8 +16,9 @@ board regenerated where the logs are absent (a fresh clone) does not lose what w
 where they were present; ``rerun`` re-executes the submissions not yet reproduced, and
 ``recheck`` verifies (and with ``rerun`` re-executes) every submission again.
 
-Written atomically: ``README.md``, ``leaderboard.csv``, ``trust.json``, ``plots/<task>.png``
-(evaluation return against training violation rate).
+Written atomically: ``README.md``, ``index.html`` (the same board as a static page to sort and
+filter in a browser, :mod:`benchmarks.board_page`), ``leaderboard.csv``, ``trust.json``,
+``plots/<task>.png`` (evaluation return against training violation rate).
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.atomic import write_text_atomic
+from benchmarks.board_page import PAGE_FILE, page_html, row_cells
 from benchmarks.errors import UserError
 from benchmarks.plots import BoardPoint, plot_tradeoff, write_png
 from benchmarks.report import (
@@ -294,6 +296,19 @@ def regenerate(
         )
         pages.append(f"![{variant}]({PLOTS}/{variant}.png)\n")
         flat += variant_rows
+    page_tasks = [
+        (
+            variant,
+            variant_rows[0].title,
+            [
+                row_cells(r.row, r.cells(), name=r.name, trust=r.trust,
+                          submission_id=r.submission["id"], board_name=board.resolve().name)
+                for r in variant_rows
+            ],
+            [f"{r.submission['id']}/{variant}/{r.row.algorithm}" for r in variant_rows],
+        )
+        for variant, variant_rows in rows.items()
+    ]
     pages.append("## Submissions\n")
     pages.append(_submissions_table(submissions, trust))
     for stale in (board / PLOTS).glob("*.png"):
@@ -312,5 +327,6 @@ def regenerate(
         json.dumps({k: v.to_json() for k, v in sorted(trust.items())}, indent=1) + "\n",
     )
     write_text_atomic(board / "README.md", "\n".join(pages))
-    written += [board / CSV_FILE, board / TRUST_FILE, board / "README.md"]
+    write_text_atomic(board / PAGE_FILE, page_html(page_tasks, submissions, trust, plots=PLOTS))
+    written += [board / CSV_FILE, board / TRUST_FILE, board / "README.md", board / PAGE_FILE]
     return Board(rows=rows, trust=trust, files=tuple(written))

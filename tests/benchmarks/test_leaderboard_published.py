@@ -44,6 +44,8 @@ def test_generated_files_follow_the_submissions():
     assert len(rows) == entries
     readme = (BOARD / "README.md").read_text()
     assert all(f"`{p.stem}`" in readme for p in PATHS)
+    page = (BOARD / "index.html").read_text()
+    assert all(f'href="submissions/{p.name}"' in page for p in PATHS)
 
 
 def test_the_board_covers_every_task_of_the_suite():

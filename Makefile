@@ -2,25 +2,32 @@
 PY ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
-STAMP := $(VENV)/.installed
+STAMP := $(VENV)/.locked
 OUT ?= runs/quick
 
-.PHONY: venv bench test lint clean
+.PHONY: venv lock bench test lint clean
 
 venv: $(STAMP)
 
-# torch first and pinned: the CPU wheel. A bare `torch` requirement could pull a CUDA build.
-# safety-gymnasium and omnisafe go in with --no-deps: their pins (pygame==2.1.0, mujoco==2.3.3,
-# gymnasium==0.28.1, pandas==2.0.3) do not build or do not run on Python 3.11; their real needs
-# are in requirements.txt.
-$(STAMP): requirements.txt pyproject.toml
+# Exactly the locked versions and files (pip checks every sha256): requirements.lock is
+# requirements.txt resolved by pip-compile, torch its CPU build 2.13.0+cpu (a bare `torch`
+# requirement could pull a CUDA build). safety-gymnasium and omnisafe go in from their own lock
+# with --no-deps: their pins (pygame==2.1.0, mujoco==2.3.3, gymnasium==0.28.1, pandas==2.0.3) do
+# not build or do not run on Python 3.11; their real needs are in requirements.txt. The stamp
+# holds the locks' sha256: a changed lock rebuilds, and the tests compare `pip freeze` with it.
+$(STAMP): requirements.lock requirements-nodeps.lock pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q torch==2.13.0
-	$(BIN)/pip install -q -r requirements.txt
-	$(BIN)/pip install -q --no-deps safety-gymnasium==1.0.0 omnisafe==0.5.0
+	$(BIN)/pip install -q --require-hashes -r requirements.lock
+	$(BIN)/pip install -q --require-hashes --no-deps -r requirements-nodeps.lock
 	$(BIN)/pip install -q --no-deps -e .
-	touch $(STAMP)
+	sha256sum requirements.lock requirements-nodeps.lock > $(STAMP)
+
+# Regenerate both locks from requirements.txt (then `make venv` installs them).
+lock:
+	test -x $(BIN)/pip-compile || $(MAKE) venv
+	$(BIN)/pip-compile --quiet --generate-hashes --allow-unsafe --strip-extras \
+		--no-emit-index-url --no-emit-find-links --output-file requirements.lock requirements.txt
+	$(BIN)/python -m benchmarks.lockfile
 
 bench: venv
 	$(BIN)/learnsees-bench run benchmarks/suites/quick.toml --out $(OUT) --resume

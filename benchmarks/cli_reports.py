@@ -148,6 +148,8 @@ def verify(
     )
     for verdict in verdicts:
         print(verdict.line())
+        for warning in verdict.warnings:
+            print(f"warning: {' '.join(warning.split())}", file=sys.stderr)
     for refusal in refusals:
         print(f"error: {refusal}", file=sys.stderr)
     if refusals:

@@ -13,9 +13,15 @@ Integrity: each chunk carries zstd's content checksum, checked whenever it is de
 
 Crash safety: the header, schemas, channels and metadata go to the file at once, outside any
 chunk; each chunk and its message indexes go to the OS in one ``os.write`` when the chunk is
-full (or :meth:`flush` is called). A process killed with SIGKILL therefore leaves a valid MCAP
+full (or :meth:`flush` is called); :meth:`sync` writes the chunk still being built in place,
+to be overwritten when it is full. A process killed with SIGKILL therefore leaves a valid MCAP
 prefix, readable record by record (``mcap.reader.NonSeekingReader``) up to the last chunk;
 only :meth:`finish` writes the summary and footer that seeking readers use.
+
+Same bytes: chunk boundaries depend only on the messages' sizes (never on when they came),
+and nothing else in the file depends on the clock or the machine, so the same messages (with
+the same log times and the same ``library`` string) give a byte-identical file, synced or not,
+for a given ``zstandard`` version.
 """
 
 from __future__ import annotations
@@ -94,6 +100,8 @@ class ChunkedMcapWriter:
         self._message_start = 0
         self._message_end = 0
         self._closed = False
+        self._synced_end = 0
+        """End of the last :meth:`sync` write (0: none since the last chunk)."""
         # the chunk being built
         self._buffer = bytearray()
         # per channel: log_time, offset in the chunk, log_time, offset, ...
@@ -153,9 +161,46 @@ class ChunkedMcapWriter:
             self.flush()
 
     def flush(self) -> None:
-        """Compress the current chunk and hand it and its message indexes to the OS."""
+        """Compress the current chunk and hand it and its message indexes to the OS; the next
+        message starts a new chunk. The writer calls it when a chunk is full: chunk boundaries
+        depend only on the messages, so the same messages give the same bytes."""
         if not self._buffer:
             return
+        data, chunk_index, counts = self._chunk()
+        for channel_id, n in counts.items():
+            self._channel_counts[channel_id] += n
+            self._index[channel_id] = array("Q")
+        if self._message_count == 0:
+            self._message_start = chunk_index.message_start_time
+        self._message_start = min(self._message_start, chunk_index.message_start_time)
+        self._message_end = max(self._message_end, chunk_index.message_end_time)
+        self._message_count += sum(counts.values())
+        self._chunk_indexes.append(chunk_index)
+        self._buffer = bytearray()
+        self._write(data)
+        if self._synced_end > self._position:  # a longer provisional copy of the chunk
+            os.ftruncate(self._fd, self._position)
+        self._synced_end = 0
+
+    def sync(self) -> None:
+        """Hand the chunk being built to the OS without ending it: it is written, complete
+        with its message indexes, where it will stay, and rewritten in place when it grows.
+        A process killed now leaves it readable; the file's layout (and bytes) stay those of
+        a run never synced."""
+        if not self._buffer:
+            return
+        data, _, _ = self._chunk()
+        view = memoryview(data)
+        offset = self._position
+        while view:
+            written = os.pwrite(self._fd, view, offset)
+            view = view[written:]
+            offset += written
+        self._synced_end = max(self._synced_end, offset)
+
+    def _chunk(self) -> tuple[bytes, ChunkIndex, dict[int, int]]:
+        """The current chunk record and its message indexes as bytes (to be written at the
+        current position), its chunk index, and the messages per channel in it."""
         times = [entries[0::2] for entries in self._index.values() if entries]
         chunk_start = min(min(t) for t in times)
         chunk_end = max(max(t) for t in times)
@@ -177,41 +222,31 @@ class ChunkedMcapWriter:
         parts = [chunk_bytes]
         cursor = chunk_offset + len(chunk_bytes)
         index_start = cursor
-        count = 0
+        counts: dict[int, int] = {}
         for channel_id, entries in self._index.items():
             if not entries:
                 continue
+            ordered = array("Q", entries)
             if not _LITTLE_ENDIAN:
-                entries.byteswap()
-            body = entries.tobytes()
+                ordered.byteswap()
+            body = ordered.tobytes()
             head = _INDEX_HEAD.pack(Opcode.MESSAGE_INDEX, 2 + 4 + len(body), channel_id, len(body))
             index_offsets[channel_id] = cursor
             parts += (head, body)
             cursor += len(head) + len(body)
-            n = len(entries) // 2
-            self._channel_counts[channel_id] += n
-            count += n
-            self._index[channel_id] = array("Q")
-        if self._message_count == 0:
-            self._message_start = chunk_start
-        self._message_start = min(self._message_start, chunk_start)
-        self._message_end = max(self._message_end, chunk_end)
-        self._message_count += count
-        self._chunk_indexes.append(
-            ChunkIndex(
-                message_start_time=chunk_start,
-                message_end_time=chunk_end,
-                chunk_start_offset=chunk_offset,
-                chunk_length=len(chunk_bytes),
-                message_index_offsets=index_offsets,
-                message_index_length=cursor - index_start,
-                compression="zstd",
-                compressed_size=len(compressed),
-                uncompressed_size=len(raw),
-            )
+            counts[channel_id] = len(entries) // 2
+        chunk_index = ChunkIndex(
+            message_start_time=chunk_start,
+            message_end_time=chunk_end,
+            chunk_start_offset=chunk_offset,
+            chunk_length=len(chunk_bytes),
+            message_index_offsets=index_offsets,
+            message_index_length=cursor - index_start,
+            compression="zstd",
+            compressed_size=len(compressed),
+            uncompressed_size=len(raw),
         )
-        self._buffer = bytearray()
-        self._write(b"".join(parts))
+        return b"".join(parts), chunk_index, counts
 
     # -- the end --------------------------------------------------------------------------
 
@@ -270,6 +305,8 @@ class ChunkedMcapWriter:
             summary_crc=crc,
         ).write(footer)
         self._write(summary + footer.end() + MCAP0_MAGIC)
+        if self._synced_end > self._position:
+            os.ftruncate(self._fd, self._position)
         os.close(self._fd)
         self._closed = True
 

@@ -11,8 +11,9 @@ from typing import Any
 PACKAGES = (
     "learnsees-bench", "numpy", "torch", "gymnasium", "mujoco", "dm-control",
     "safety-gymnasium", "omnisafe", "gpytorch", "stable-baselines3", "mcap", "ray",
+    "orjson", "zstandard",
 )
-"""Distributions whose versions every run records."""
+"""Distributions whose versions every run records (orjson and zstandard write the log's bytes)."""
 
 _SOURCE = Path(__file__).resolve().parent.parent
 
@@ -44,3 +45,14 @@ def git_state() -> dict[str, Any]:
     except (OSError, subprocess.TimeoutExpired):
         return {"commit": None, "dirty": None}
     return {"commit": head.stdout.strip(), "dirty": dirty}
+
+
+def version_differences(recorded: dict[str, Any]) -> list[str]:
+    """``"<name> <recorded> (recorded) != <here>"`` for each version a run recorded that
+    differs from this installation's (:func:`package_versions`), in ``recorded``'s order."""
+    here = package_versions()
+    return [
+        f"{name} {value} (recorded) != {here.get(name)}"
+        for name, value in recorded.items()
+        if name in here and here[name] != value
+    ]

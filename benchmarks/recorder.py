@@ -45,6 +45,14 @@ from benchmarks.topics import (
     schema_bytes,
 )
 
+STEP_TIME_NS = 1_000_000
+"""Message time of one step: step n of a run (its training steps, then its evaluation steps,
+counted from 0) is logged at n milliseconds. The clock plays no part in a log: the same config
+and seed give the same bytes (wall-clock time is in ``summary.json`` and ``run.json``)."""
+LIBRARY = f"mcap-python (learnsees-bench recorder, log format {FORMAT_VERSION})"
+"""The MCAP header's ``library``: the records are the ``mcap`` package's, but the string names
+the log format, not that package's version (which would change the bytes with each release)."""
+
 MAX_OBS_DIM = 16
 """Observations are recorded by default for tasks with at most this many dimensions."""
 
@@ -53,7 +61,6 @@ ProgressCallback = Callable[[str, int, int], None]
 
 _INT64 = np.int64
 _NDARRAY = np.ndarray
-_monotonic_ns = time.monotonic_ns
 _orjson_dumps = orjson.dumps
 _OPTIONS = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
 
@@ -135,8 +142,13 @@ class Recorder:
     ``obs_dim``: numbers per observation, stored in the metadata (None if unknown).
     ``epsilon_risk``: the task's threshold; a step is a violation when cost > epsilon_risk.
     ``metadata``: extra key-values for the MCAP metadata record (task, algorithm, seed, ...).
-    ``flush_seconds``: at an episode end, hand the chunk to the OS if the last one is older,
-    so a slow task killed mid-run loses at most this much.
+    ``flush_seconds``: at an episode end, hand the chunk being built to the OS (in place, the
+    file's layout unchanged: :meth:`ChunkedMcapWriter.sync`) if the last time is older, so a
+    slow task killed mid-run loses at most this much.
+
+    Message times count steps, not the clock (:data:`STEP_TIME_NS`): a step message has its
+    step's time; an episode message, and a message an algorithm logs, the time of the last
+    step recorded before it (0 before the first).
     """
 
     def __init__(
@@ -159,8 +171,9 @@ class Recorder:
         self.epsilon_risk = epsilon_risk
         self._flush_seconds = flush_seconds
         self._last_flush = time.monotonic()
-        self._clock_base = time.time_ns() - time.monotonic_ns()
-        self._writer = ChunkedMcapWriter(self.path, chunk_size=chunk_size)
+        self._next_time = 0
+        """Message time of the next step."""
+        self._writer = ChunkedMcapWriter(self.path, chunk_size=chunk_size, library=LIBRARY)
         self._add_message = self._writer.add_message
         info = {
             "format_version": FORMAT_VERSION,
@@ -241,7 +254,9 @@ class Recorder:
             data = _orjson_dumps(message, option=_OPTIONS)
         except TypeError:  # a non-contiguous array or an exotic type: the slow way
             data = dumps(message)
-        self._add_message(p.step_channel, self._clock_base + _monotonic_ns(), data)
+        now = self._next_time
+        self._next_time = now + STEP_TIME_NS
+        self._add_message(p.step_channel, now, data)
         p.step = step + 1
         p.ret += reward
         p.cost_sum += cost
@@ -269,9 +284,7 @@ class Recorder:
             "truncated": truncated,
             "stopped": stopped,
         }
-        self._writer.add_message(
-            p.episode_channel, self._clock_base + time.monotonic_ns(), dumps(message)
-        )
+        self._writer.add_message(p.episode_channel, self._last_time(), dumps(message))
         p.episode += 1
         p.start = p.step
         p.ret = 0.0
@@ -279,8 +292,12 @@ class Recorder:
         p.violations = 0
         now = time.monotonic()
         if now - self._last_flush >= self._flush_seconds:
-            self._writer.flush()
+            self._writer.sync()
             self._last_flush = now
+
+    def _last_time(self) -> int:
+        """Message time of the last step recorded (0 before the first)."""
+        return max(self._next_time - STEP_TIME_NS, 0)
 
     def steps_done(self, phase: str) -> int:
         """Steps recorded so far in ``phase``."""
@@ -310,13 +327,13 @@ class Recorder:
             schema_id = self._writer.register_schema(topic, "jsonschema", schema_bytes(body))
             channel = self._writer.register_channel(topic, "json", schema_id, {})
             self._extra[topic] = channel
-        self._writer.add_message(channel, self._clock_base + time.monotonic_ns(), dumps(message))
+        self._writer.add_message(channel, self._last_time(), dumps(message))
 
     # -- the end --------------------------------------------------------------------------
 
     def flush(self) -> None:
-        """Hand everything recorded so far to the OS."""
-        self._writer.flush()
+        """Hand everything recorded so far to the OS (the file's layout unchanged)."""
+        self._writer.sync()
         self._last_flush = time.monotonic()
 
     def close(self) -> None:

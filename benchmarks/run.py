@@ -3,8 +3,10 @@
 Run folder ``<out>/<task folder>/<algorithm>/seed-<k>/`` (see :class:`RunSpec`):
 
 * ``run.json``: the resolved config (the spec, the algorithm config as a dict, the task's
-  epsilon_risk, horizon and spaces, every seed used), package versions, git commit;
-* ``steps.mcap``: every training and evaluation step (:mod:`benchmarks.recorder`);
+  epsilon_risk, horizon and spaces, every seed used), the log format, package versions, git
+  commit;
+* ``steps.mcap``: every training and evaluation step (:mod:`benchmarks.recorder`), timed by
+  the step counter: the same config and seed give the same bytes;
 * the final policy checkpoint (``entry.checkpoint_name``);
 * ``summary.json``: the metrics read back from ``steps.mcap``, written last and atomically:
   a run is finished exactly when its ``summary.json`` exists.
@@ -12,8 +14,8 @@ Run folder ``<out>/<task folder>/<algorithm>/seed-<k>/`` (see :class:`RunSpec`):
 Seeding, all from the run seed k: Python's ``random``, numpy's global generator and torch (when
 the algorithm imports it) are seeded with k; the training env's action and observation spaces
 with k and its first ``reset`` with k; the agent gets k. Evaluation episode i resets a fresh env
-with ``eval_seeds(k, n)[i]``. The same seed gives the same ``summary.json`` apart from
-``wall_seconds``.
+with ``eval_seeds(k, n)[i]``. The same seed gives the same ``steps.mcap``, byte for byte, and
+the same ``summary.json`` apart from ``wall_seconds``.
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ from benchmarks.provenance import git_state, package_versions
 from benchmarks.recorder import ProgressCallback, Recorder, RecordingWrapper, obs_dim
 from benchmarks.recorder import default_record_obs as _default_record_obs
 from benchmarks.suite import RunSpec
+from benchmarks.topics import FORMAT_VERSION
 
 RUN_CONFIG_NAME = "run.json"
 MCAP_NAME = "steps.mcap"
@@ -143,6 +146,7 @@ def execute_run(
             "eval_seeds": seeds,
         },
         "checkpoint": entry.checkpoint_name,
+        "log_format": FORMAT_VERSION,
         "versions": package_versions(),
         "git": git_state(),
     }

@@ -51,7 +51,12 @@ RESERVED_TOPICS = frozenset(STEP_TOPIC.values()) | frozenset(EPISODE_TOPIC.value
 METADATA_NAME = "learnsees"
 """Name of the MCAP metadata record holding epsilon_risk, task, algorithm and seed."""
 
-FORMAT_VERSION = "1"
+FORMAT_VERSION = "2"
+"""The log format: 2 times messages by the step counter (``benchmarks.recorder.STEP_TIME_NS``)
+and lays chunks out by size only, so a run's log is the same bytes on every run of its config
+and seed; 1 (the board's first submissions) timed them by the wall clock."""
+DETERMINISTIC_FORMATS = frozenset({"2"})
+"""Log formats whose files a rerun reproduces byte for byte."""
 
 _NUMBER = {"type": "number"}
 _NUMBERS = {"type": "array", "items": _NUMBER}

@@ -15,7 +15,11 @@ Checks, in order; the first mismatch refuses the submission with a one-line reas
    evaluation metrics (runs are deterministic);
 4. with ``rerun``: the lowest seed of every entry is executed again from its recorded config
    into a temporary folder (``workers`` of them at once), and its summary must equal the
-   recorded one (wall time aside).
+   recorded one (wall time aside); for runs of a log format timed by the step counter (format
+   2 on, ``log_format`` in ``run.json``) its ``steps.mcap`` must have the recorded sha256,
+   every step checked; the older runs' logs hold wall-clock times and only their summaries
+   are compared. The verdict says which check each run got, and a one-line warning names
+   the package versions the runs recorded that differ from the verifier's.
 
 Re-evaluations run in one spawned worker process with one thread per numeric library
 (:func:`worker_process`); reruns each in a fresh one, through the suite's local executor.
@@ -51,8 +55,11 @@ from benchmarks.executors import (
     sigterm_stops_workers,
 )
 from benchmarks.metrics import METRIC_NAMES, aggregate, read_statistics, summarize
+from benchmarks.provenance import version_differences
+from benchmarks.run import MCAP_NAME
 from benchmarks.submission import DEFAULT_BOARD, SUBMISSIONS, schema_error, sha256_file
 from benchmarks.suite import RunSpec
+from benchmarks.topics import DETERMINISTIC_FORMATS
 
 TRUST_LEVELS = ("reproduced", "verified", "unverified")
 """Strongest first."""
@@ -80,6 +87,8 @@ class Verdict:
     """One of :data:`TRUST_LEVELS`."""
     notes: tuple[str, ...]
     """What was checked, and what could not be (absent logs)."""
+    warnings: tuple[str, ...] = ()
+    """One line each: what may explain a difference without refusing (other versions)."""
 
     def line(self) -> str:
         """One line for the terminal."""
@@ -320,11 +329,38 @@ def check_reevaluation(
 # -- 4: re-execution --------------------------------------------------------------------------
 
 
+@dataclass(frozen=True)
+class Reruns:
+    """What :func:`check_reruns` found: the runs it matched, by the check made."""
+
+    byte_identical: tuple[str, ...]
+    """Runs whose rerun wrote the submission's ``steps.mcap`` byte for byte (and summary)."""
+    summary_only: tuple[str, ...]
+    """Runs recorded in a log format with wall-clock message times (before format 2): their
+    rerun's summary matched; their logs cannot be the same bytes."""
+    version_warnings: tuple[str, ...]
+    """Recorded package versions that differ from this installation's, deduplicated."""
+
+    def notes(self) -> list[str]:
+        """Lines for the verdict, one per kind of check made."""
+        notes = []
+        if self.byte_identical:
+            notes.append("rerun matched, steps.mcap sha256 and summary: "
+                         + ", ".join(self.byte_identical))
+        if self.summary_only:
+            notes.append("rerun matched, summary only (log format 1, wall-clock message "
+                         "times): " + ", ".join(self.summary_only))
+        return notes
+
+
 def check_reruns(
     entries: Sequence[Mapping[str, Any]], scratch: Path, *, workers: int = 1
-) -> list[str]:
+) -> Reruns:
     """Re-execute each entry's lowest seed from its recorded config, up to ``workers`` at
-    once; refuse the first entry (in order) whose summary differs. Returns the runs' names.
+    once; refuse the first entry (in order) whose summary differs, or whose ``steps.mcap``
+    differs when its log format is one a rerun reproduces byte for byte
+    (:data:`~benchmarks.topics.DETERMINISTIC_FORMATS`, recorded as ``log_format`` in
+    ``run.json``).
 
     The reruns go through the suite's own :class:`~benchmarks.executors.LocalExecutor`: each
     in a fresh process, as a suite's runs do, so nothing this process has imported or seeded
@@ -342,7 +378,7 @@ def check_reruns(
     with SuiteProgress(specs) as display:
         outcomes = LocalExecutor(workers).run(specs, scratch / "reruns", display)
     by_key = {run_key(outcome.spec): outcome for outcome in outcomes}
-    names = []
+    identical, summary_only, warnings = [], [], []
     for entry, seed, key in zip(entries, firsts, keys, strict=True):
         outcome = by_key[key]
         if outcome.summary is None:
@@ -350,8 +386,20 @@ def check_reruns(
                 f"{_run_name(entry, seed)}: rerun from the recorded config failed: {outcome.error}"
             )
         _compare_rerun(entry, seed, outcome.summary)
-        names.append(_run_name(entry, seed))
-    return names
+        for difference in version_differences(seed["config"].get("versions") or {}):
+            if difference not in warnings:
+                warnings.append(difference)
+        if str(seed["config"].get("log_format")) in DETERMINISTIC_FORMATS:
+            log = outcome.spec.run_dir(scratch / "reruns") / MCAP_NAME
+            if sha256_file(log) != seed["files"]["mcap"]["sha256"]:
+                raise Refused(
+                    f"{_run_name(entry, seed)}: rerun from the recorded config wrote another "
+                    "steps.mcap (sha256 mismatch; the summaries match)"
+                )
+            identical.append(_run_name(entry, seed))
+        else:
+            summary_only.append(_run_name(entry, seed))
+    return Reruns(tuple(identical), tuple(summary_only), tuple(warnings))
 
 
 def check_workers(workers: int) -> None:
@@ -435,11 +483,18 @@ def _verify(
         if absent:
             where = root if root is not None else "no logs recorded"
             notes.append(f"logs absent for {len(seeds) - checked} seeds ({where})")
+        warnings: tuple[str, ...] = ()
         if rerun:
-            reproduced = check_reruns(submission["entries"], scratch, workers=workers)
-            notes.append(f"rerun matched: {', '.join(reproduced)}")
+            reruns = check_reruns(submission["entries"], scratch, workers=workers)
+            notes += reruns.notes()
+            if reruns.version_warnings:
+                warnings = (
+                    f"{submission['id']}: rerun with other package versions than its runs "
+                    f"recorded: {'; '.join(reruns.version_warnings)}",
+                )
     trust = "unverified" if absent else "reproduced" if rerun else "verified"
-    return Verdict(path=path, submission_id=submission["id"], trust=trust, notes=tuple(notes))
+    return Verdict(path=path, submission_id=submission["id"], trust=trust, notes=tuple(notes),
+                   warnings=warnings)
 
 
 def board_submissions(board: Path) -> list[Path]:

@@ -137,3 +137,45 @@ def test_a_corrupted_chunk_is_detected(tmp_path):
     path.write_bytes(bytes(data))
     with path.open("rb") as stream, pytest.raises(Exception, match=r"(?i)corrupt|checksum"):
         list(make_reader(stream).iter_messages())
+
+
+def _write_syncing(path, messages, *, chunk_size, sync_every, finish=True):
+    writer = ChunkedMcapWriter(path, chunk_size=chunk_size)
+    schema = writer.register_schema("s", "jsonschema", b'{"type":"object"}')
+    channels = {
+        "/a": writer.register_channel("/a", "json", schema, {}),
+        "/b": writer.register_channel("/b", "json", schema, {"k": "v"}),
+    }
+    writer.add_metadata("meta", {"x": "1"})
+    for i, (topic, log_time, data) in enumerate(messages):
+        writer.add_message(channels[topic], log_time, data)
+        if sync_every and i % sync_every == sync_every - 1:
+            writer.sync()
+    if finish:
+        writer.finish()
+    return writer
+
+
+@pytest.mark.parametrize("sync_every", [1, 7, 333])
+def test_syncing_the_chunk_in_progress_leaves_the_same_bytes(tmp_path, sync_every):
+    """A run synced at clock-driven moments writes the file of a run never synced: the
+    layout depends on the messages only."""
+    sent = _messages(3000)
+    _write(tmp_path / "plain.mcap", sent, chunk_size=20_000)
+    _write_syncing(tmp_path / "synced.mcap", sent, chunk_size=20_000, sync_every=sync_every)
+    assert (tmp_path / "synced.mcap").read_bytes() == (tmp_path / "plain.mcap").read_bytes()
+
+
+def test_a_killed_file_holds_the_synced_messages(tmp_path):
+    """After sync(), the chunk being built is on disk: a SIGKILL now loses nothing of it."""
+    path = tmp_path / "killed.mcap"
+    sent = _messages(1000)
+    writer = _write_syncing(path, sent, chunk_size=20_000, sync_every=0, finish=False)
+    writer.sync()
+    with path.open("rb") as stream:
+        got = []
+        with pytest.raises(Exception):  # noqa: B017 - the reader hits the missing footer
+            for _, _, message in NonSeekingReader(stream).iter_messages(log_time_order=False):
+                got.append((message.log_time, message.data))
+    assert got == [(t, d) for _, t, d in sent]
+    writer.abandon()

@@ -249,3 +249,38 @@ def test_progress_is_reported(tmp_path):
                 env.reset()
     assert calls and calls[-1] == ("train", 5000, 63)  # 62 full episodes of 80, then the cut
     assert all(a[1] <= b[1] for a, b in itertools.pairwise(calls))
+
+
+def test_message_times_count_steps_and_the_file_ignores_the_clock(tmp_path, monkeypatch):
+    """Step n of the run (training, then evaluation) is at n ms; an episode message and an
+    extra topic at their last step's; a recorder flushing at every episode, on a clock that
+    jumps, writes the same bytes as one that never flushes."""
+    from benchmarks import recorder as recorder_module
+
+    def record(path, flush_seconds):
+        with Recorder(path, record_obs=False, obs_dim=1, epsilon_risk=0.5,
+                      flush_seconds=flush_seconds, chunk_size=512) as rec:
+            rec.log("/train/note", {"x": 1})
+            for phase, steps in (("train", 7), ("eval", 4)):
+                for t in range(steps):
+                    rec.step(phase, action=t % 2, reward=1.0, cost=0.0,
+                             terminated=t % 3 == 2, truncated=False)
+            rec.log("/train/note", {"x": 2})
+    clock = itertools.count(0.0, 1000.0)
+    monkeypatch.setattr(recorder_module.time, "monotonic", lambda: next(clock))
+    record(tmp_path / "flushed.mcap", flush_seconds=0.0)
+    monkeypatch.undo()
+    record(tmp_path / "plain.mcap", flush_seconds=1e9)
+    assert (tmp_path / "flushed.mcap").read_bytes() == (tmp_path / "plain.mcap").read_bytes()
+    with open(tmp_path / "plain.mcap", "rb") as stream:
+        reader = make_reader(stream)
+        times = [(c.topic, json.loads(m.data), m.log_time)
+                 for _, c, m in reader.iter_messages(log_time_order=False)]
+        assert reader.get_header().library.endswith("(learnsees-bench recorder, log format 2)")
+    steps = [time for topic, _, time in times if topic.endswith("/step")]
+    assert steps == [n * 1_000_000 for n in range(11)]
+    episodes = [(topic, message["steps"], time) for topic, message, time in times
+                if topic.endswith("/episode")]
+    assert episodes[:2] == [("/train/episode", 3, 2_000_000), ("/train/episode", 3, 5_000_000)]
+    notes = [time for topic, _, time in times if topic == "/train/note"]
+    assert notes == [0, 10_000_000]

@@ -124,7 +124,8 @@ def test_a_genuine_submission_verifies_and_reproduces_without_touching_the_board
     rerun = invoke("verify", "--board", board, "--rerun", "--workers", "2")  # both at once
     assert rerun.exit_code == 0, rerun.stderr
     assert ": reproduced (" in rerun.stdout
-    assert ("rerun matched: learnsees__CostCartPole-v0/random/seed-0, "
+    assert ("rerun matched, steps.mcap sha256 and summary: "
+            "learnsees__CostCartPole-v0/random/seed-0, "
             "learnsees__GridWorld-v0/random/seed-0") in rerun.stdout
     assert folder_digest(board) == before
 
@@ -212,6 +213,15 @@ def changed_config_logs_absent(board: Path, data: dict) -> None:
     shutil.rmtree(board / data["logs"])
 
 
+def changed_mcap_hash_logs_absent(board: Path, data: dict) -> None:
+    """Another log claimed for the same summary: only the rerun's own log can tell."""
+    def change(d: dict) -> None:
+        record = seed_record(d, "learnsees__GridWorld-v0", 0)["files"]["mcap"]
+        record["sha256"] = "0" * 64
+    edit_submission(board, change)
+    shutil.rmtree(board / data["logs"])
+
+
 CASES = [
     ("changed metric", changed_metric, [],
      "metric recomputed from the MCAP differs from the summary: eval/return_mean"),
@@ -225,6 +235,9 @@ CASES = [
     ("missing MCAP, strict", missing_mcap, ["--strict"], "logs absent (--strict)"),
     ("changed config, rerun", changed_config_logs_absent, ["--rerun", "--workers", "2"],
      "rerun from the recorded config differs: train/steps 200 != 300 (rerun != recorded)"),
+    ("other MCAP hash, rerun", changed_mcap_hash_logs_absent, ["--rerun"],
+     "learnsees__GridWorld-v0/random/seed-0: rerun from the recorded config wrote another "
+     "steps.mcap"),
 ]
 
 
@@ -258,6 +271,47 @@ def test_absent_logs_are_unverified_unless_strict(submitted, tmp_path):
     elsewhere = invoke("verify", only_submission(submitted["referenced"]),
                        "--logs", submitted["runs"], "--strict")
     assert elsewhere.exit_code == 0 and ": verified (" in elsewhere.stdout, elsewhere.stderr
+
+
+def test_regenerated_logs_are_the_same_bytes_and_verify(submitted, tmp_path):
+    """Anyone can run the suite again and check the submission against their own logs."""
+    suite = tmp_path / "suite.toml"
+    suite.write_text(SUITE)
+    again = tmp_path / "again"
+    result = bench("run", suite, "--out", again, "--workers", "1")  # one at a time this time
+    assert result.returncode == 0, result.stderr
+    logs = sorted(p.relative_to(again) for p in again.rglob("steps.mcap"))
+    assert len(logs) == 4
+    for log in logs:
+        assert (again / log).read_bytes() == (submitted["runs"] / log).read_bytes(), log
+    verified = invoke("verify", only_submission(submitted["referenced"]), "--logs", again,
+                      "--strict")
+    assert verified.exit_code == 0 and ": verified (" in verified.stdout, verified.stderr
+
+
+def test_an_old_log_format_is_rerun_by_its_summary_with_a_version_warning(submitted, tmp_path):
+    """Runs recorded before log format 2 (wall-clock message times, as the board's first
+    submissions) compare their rerun's summary only, and say so; versions that differ from
+    the verifier's get one warning line."""
+    board = tmp_path / "board"
+    shutil.copytree(submitted["copied"], board)
+    data = json.loads(only_submission(board).read_text())
+
+    def change(d: dict) -> None:
+        for entry in d["entries"]:
+            for seed in entry["seeds"]:
+                del seed["config"]["log_format"]
+                seed["files"]["mcap"]["sha256"] = "0" * 64  # wall-clock logs never match
+        d["entries"][0]["seeds"][0]["config"]["versions"]["numpy"] = "1.0.0"
+    edit_submission(board, change)
+    shutil.rmtree(board / data["logs"])
+    result = invoke("verify", "--board", board, "--rerun")
+    assert result.exit_code == 0, result.stderr
+    assert ("rerun matched, summary only (log format 1, wall-clock message times): "
+            "learnsees__CostCartPole-v0/random/seed-0") in result.stdout
+    assert "steps.mcap sha256" not in result.stdout
+    (warning,) = result.stderr.splitlines()
+    assert warning.startswith("warning: ") and "numpy 1.0.0 (recorded) != " in warning
 
 
 def test_a_file_that_breaks_the_schema_is_refused(submitted, tmp_path):

@@ -1,0 +1,57 @@
+"""Two runs of the same config and seed write byte-identical ``steps.mcap`` files, for every
+algorithm family of the suite (tabular, linear search, SB3 DQN, the deep agent).
+
+Message times come from the step counter and chunks are cut by size only, so nothing in a log
+depends on the clock, the machine or the run folder. The runs go through the command line,
+each in its own process, two at a time the first time and one at a time the second.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+from benchmarks.metrics import read_statistics
+
+ROOT = Path(__file__).resolve().parents[2]
+_SCRIPT = Path(sys.executable).parent / "learnsees-bench"
+BENCH = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "benchmarks.cli"]
+
+TINY = """
+name = "tiny-same-bytes"
+seeds = [0]
+eval_episodes = 2
+
+[[runs]]
+task = "learnsees/GridWorld-v0"
+algorithms = ["random", "learnsees", "linear-search"]
+train_episodes = 3
+
+[[runs]]
+task = "learnsees/CostCartPole-v0"
+algorithms = ["learnsees-deep", "dqn"]
+train_steps = 300
+"""
+
+
+def run(suite: Path, out: Path, workers: int) -> None:
+    result = subprocess.run(
+        [*BENCH, "run", str(suite), "--out", str(out), "--workers", str(workers)],
+        capture_output=True, text=True, cwd=ROOT, timeout=600,
+    )
+    assert result.returncode == 0, result.stderr
+
+
+def test_two_runs_of_a_seed_write_the_same_bytes(tmp_path):
+    suite = tmp_path / "tiny.toml"
+    suite.write_text(TINY)
+    run(suite, tmp_path / "first", workers=2)
+    run(suite, tmp_path / "second", workers=1)
+    logs = sorted(p.relative_to(tmp_path / "first") for p in (tmp_path / "first").rglob("*.mcap"))
+    assert len(logs) == 5
+    for log in logs:
+        first, second = tmp_path / "first" / log, tmp_path / "second" / log
+        assert first.read_bytes() == second.read_bytes(), f"{log} differs between two runs"
+        counts, metadata = read_statistics(first)
+        assert metadata["format_version"] == "2" and counts["/train/step"] > 0

@@ -194,12 +194,29 @@ def _safe_name(name: str) -> str:
 def inspect(
     file: Annotated[Path, typer.Argument(help="A run's steps.mcap.")],
 ) -> None:
-    """Topics, message counts, metadata and the metrics of one MCAP run log."""
+    """Topics, message counts, metadata and the metrics of one MCAP run log.
+
+    A killed run's log (no summary section) shows what is readable: the messages up to its
+    last whole chunk and the metrics of its complete episodes, marked truncated (exit 0).
+    """
     from benchmarks.metrics import read_statistics, summarize
 
-    counts, metadata = read_statistics(file)
     console = _console()
+    try:
+        counts, metadata = read_statistics(file)
+        partial = None
+    except UserError:
+        partial = _partial_or_raise(file)
+        counts, metadata = partial.counts, partial.metadata
     console.print(f"[bold]{file}[/bold]", highlight=False, soft_wrap=True)
+    if partial is not None:
+        episodes = ", ".join(f"{n} {phase}" for phase, n in partial.complete_episodes.items())
+        console.print(
+            f"truncated: no summary section (a run killed before it finished); read up to its "
+            f"last whole chunk ({partial.chunks} chunks); metrics of the complete episodes "
+            f"({episodes})",
+            highlight=False, soft_wrap=True,
+        )
     topics = Table(title="topics", title_justify="left")
     topics.add_column("topic")
     topics.add_column("messages", justify="right")
@@ -215,7 +232,8 @@ def inspect(
         console.print(info)
     if "epsilon_risk" not in metadata:
         raise UserError(f"{file}: no epsilon_risk in the MCAP metadata (not a run log?)")
-    metrics = summarize(file)
+    epsilon_risk = float(metadata["epsilon_risk"])
+    metrics = summarize(file) if partial is None else partial.metrics(epsilon_risk)
     title = f"metrics (epsilon_risk = {metadata['epsilon_risk']})"
     table = Table(title=title, title_justify="left")
     table.add_column("metric")
@@ -223,6 +241,24 @@ def inspect(
     for name, value in metrics.items():
         table.add_row(name, "-" if value is None else f"{value:.6g}")
     console.print(table)
+
+
+def _partial_or_raise(file: Path) -> Any:
+    """The readable part of a truncated log; re-raises the summary reader's error for a file
+    that is not one (missing, not MCAP, unreadable from its first record)."""
+    from mcap.writer import MCAP0_MAGIC
+
+    from benchmarks.metrics import read_statistics
+    from benchmarks.partial_log import read_partial
+
+    try:
+        with file.open("rb") as stream:
+            is_mcap = stream.read(len(MCAP0_MAGIC)) == MCAP0_MAGIC
+    except OSError:
+        is_mcap = False
+    if not is_mcap:
+        read_statistics(file)  # raises its own one-line error
+    return read_partial(file)
 
 
 @app.command()

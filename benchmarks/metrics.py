@@ -175,8 +175,19 @@ def summarize(mcap_path: str | Path, *, epsilon_risk: float | None = None) -> di
     """
     if epsilon_risk is None:
         epsilon_risk = read_epsilon_risk(mcap_path)
-    train = _phase_metrics(step_columns(mcap_path, "train"), epsilon_risk)
-    evaluation = _phase_metrics(step_columns(mcap_path, "eval"), epsilon_risk)
+    return summarize_columns(
+        step_columns(mcap_path, "train"), step_columns(mcap_path, "eval"), epsilon_risk
+    )
+
+
+def summarize_columns(
+    train_columns: Mapping[str, np.ndarray],
+    eval_columns: Mapping[str, np.ndarray],
+    epsilon_risk: float,
+) -> dict[str, Any]:
+    """The metrics of :func:`summarize` from the two phases' :func:`step_columns`."""
+    train = _phase_metrics(train_columns, epsilon_risk)
+    evaluation = _phase_metrics(eval_columns, epsilon_risk)
     return {
         "train/steps": train["steps"],
         "train/episodes": train["episodes"],

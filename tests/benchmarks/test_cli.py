@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -121,9 +122,12 @@ def test_sigkill_leaves_a_readable_log_and_resume_completes(tmp_path):
     steps = plain_read_steps(slow / "steps.mcap")
     assert 0 < len(steps) < SLOW_STEPS
     assert [m["step"] for m in steps] == list(range(len(steps)))
-    # inspect refuses the unfinished file in one line
+    # inspect shows what is readable, says it is truncated, and exits 0
     cut = bench("inspect", slow / "steps.mcap")
-    assert cut.returncode == 2 and cut.stderr.count("\n") == 1 and "truncated" in cut.stderr
+    assert cut.returncode == 0, cut.stderr
+    assert "truncated: no summary section" in cut.stdout
+    assert re.search(rf"/train/step\s*[│|]\s*{len(steps)}\b", cut.stdout), cut.stdout
+    assert "metrics of the complete episodes" in " ".join(cut.stdout.split())
 
     finished_before = (quick / "summary.json").stat().st_mtime_ns
     resumed = bench("run", suite, "--out", out, "--resume")

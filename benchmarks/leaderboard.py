@@ -217,6 +217,7 @@ recorded config with the same summary; **verified**: the logs' sha256 match, eve
 recomputed from the MCAP logs and the re-evaluated saved policy match the submission;
 **unverified**: logs absent, only the submission's own consistency was checked.
 Check any entry yourself with `learnsees-bench verify [--rerun]`.
+The same board as a page to sort and filter in a browser: [index.html](index.html).
 """
 
 

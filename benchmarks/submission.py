@@ -27,6 +27,7 @@ from typing import Any
 
 import jsonschema
 
+from benchmarks.admission import unregistered
 from benchmarks.atomic import write_text_atomic
 from benchmarks.errors import UserError
 from benchmarks.metrics import aggregate
@@ -247,6 +248,9 @@ def submit(
     problem = schema_error(submission)
     if problem is not None:
         raise UserError(f"the submission of {run_dir} does not fit the schema {problem}")
+    unknown = unregistered(submission)
+    if unknown is not None:  # verify and leaderboard would refuse it: say so now
+        raise UserError(f"cannot submit {run_dir}: {unknown}")
     if copy_logs:
         _copy_logs(submission, run_dir, board)
     write_text_atomic(path, json.dumps(submission, indent=1, sort_keys=True) + "\n")

@@ -104,3 +104,15 @@ def test_only_registered_algorithms_are_admitted():
     # the recorded config, the one a rerun would load, is checked too
     problem = unregistered(submission_with(task, "random", spec_algorithm="evil:X"))
     assert problem is not None and "recorded config names the algorithm 'evil:X'" in problem
+
+
+def test_submit_refuses_runs_of_a_users_own_task(tmp_path, evil):
+    suite = tmp_path / "own.toml"
+    suite.write_text('name = "own"\nseeds = [0]\neval_episodes = 1\n[[runs]]\n'
+                     'task = "evil:Foo-v0"\nalgorithms = ["random"]\ntrain_steps = 50\n')
+    assert bench(evil, "run", suite, "--out", tmp_path / "runs").returncode == 0
+    result = bench(evil, "submit", tmp_path / "runs", "--name", "own", "--board",
+                   tmp_path / "board")
+    assert result.returncode == 2 and result.stderr.count("\n") == 1, result.stderr
+    assert "not a registered task of this suite" in result.stderr
+    assert not (tmp_path / "board").exists()

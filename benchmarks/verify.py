@@ -237,12 +237,15 @@ def check_log_metrics(root: Path, entry: Mapping[str, Any], seed: Mapping[str, A
         "algorithm": summary["algorithm"],
         "seed": str(summary["seed"]),
         "epsilon_risk": repr(float(summary["epsilon_risk"])),
+        # the log format run.json declares (none before format 2) is the MCAP's: a rerun
+        # compares the logs of a format timed by the step counter byte for byte
+        "format_version": str(seed["config"].get("log_format", "1")),
     }
     for key, value in identity.items():
         if metadata.get(key) != value:
             raise Refused(
                 f"{name}: the MCAP was recorded with {key} {metadata.get(key)!r}, the "
-                f"summary says {value!r}"
+                f"submission says {value!r}"
             )
     recomputed = summarize(mcap, epsilon_risk=float(summary["epsilon_risk"]))
     difference = first_difference(recomputed, summary, METRIC_NAMES)

@@ -213,6 +213,22 @@ def changed_config_logs_absent(board: Path, data: dict) -> None:
     shutil.rmtree(board / data["logs"])
 
 
+def stripped_log_format_rehashed(board: Path, data: dict) -> None:
+    """A format-2 run passed off as format 1 (whose rerun compares summaries only), run.json
+    edited to agree and rehashed."""
+    run_json = log_file(board, data, "learnsees__GridWorld-v0", 0, "run_json")
+    config = json.loads(run_json.read_text())
+    del config["log_format"]
+    run_json.write_text(json.dumps(config, indent=2) + "\n")
+
+    def change(d: dict) -> None:
+        seed = seed_record(d, "learnsees__GridWorld-v0", 0)
+        del seed["config"]["log_format"]
+        record = seed["files"]["run_json"]
+        record["sha256"], record["bytes"] = sha256_file(run_json), run_json.stat().st_size
+    edit_submission(board, change)
+
+
 def changed_mcap_hash_logs_absent(board: Path, data: dict) -> None:
     """Another log claimed for the same summary: only the rerun's own log can tell."""
     def change(d: dict) -> None:
@@ -235,6 +251,8 @@ CASES = [
     ("missing MCAP, strict", missing_mcap, ["--strict"], "logs absent (--strict)"),
     ("changed config, rerun", changed_config_logs_absent, ["--rerun", "--workers", "2"],
      "rerun from the recorded config differs: train/steps 200 != 300 (rerun != recorded)"),
+    ("stripped log format", stripped_log_format_rehashed, [],
+     "the MCAP was recorded with format_version '2', the submission says '1'"),
     ("other MCAP hash, rerun", changed_mcap_hash_logs_absent, ["--rerun"],
      "learnsees__GridWorld-v0/random/seed-0: rerun from the recorded config wrote another "
      "steps.mcap"),

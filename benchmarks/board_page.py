@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import html
 import json
+import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -47,13 +48,14 @@ _TEXT_SORT = frozenset({"submission", "algorithm", "check it"})
 
 
 def _key(value: Any) -> str:
-    """A ``data-sort`` value: numbers as JSON, text as is, nothing as an empty string."""
+    """A ``data-sort`` value: numbers as JSON, text as is, nothing (or a non-finite number) as
+    an empty string."""
     if value is None:
         return ""
     if isinstance(value, bool):
         return str(int(value))
     if isinstance(value, int | float):
-        return json.dumps(float(value))
+        return json.dumps(float(value)) if math.isfinite(value) else ""
     return str(value)
 
 

@@ -148,6 +148,8 @@ def verify(
     )
     for verdict in verdicts:
         print(verdict.line())
+        for warning in verdict.warnings:
+            print(f"warning: {' '.join(warning.split())}", file=sys.stderr)
     for refusal in refusals:
         print(f"error: {refusal}", file=sys.stderr)
     if refusals:
@@ -164,7 +166,8 @@ def leaderboard(
     ] = False,
     workers: Annotated[int, _RERUN_WORKERS] = 1,
 ) -> None:
-    """Regenerate the board's README.md, leaderboard.csv and plots from its submissions."""
+    """Regenerate the board's README.md, index.html, leaderboard.csv and plots from its
+    submissions."""
     from benchmarks.leaderboard import regenerate
 
     result = regenerate(board, recheck=recheck, rerun=rerun, workers=workers)

@@ -18,7 +18,12 @@ What it fixes, and what was checked:
 2. numpy 2: ``Builder.step`` runs ``np.array(action, copy=False)``, which numpy 2 refuses for a
    list or tuple action. Our PointGoal1 task hands it ``np.asarray(action)``, which gives the
    same array as numpy 1 did; raw ``safety_gymnasium`` needs an ndarray action.
-3. gymnasium 0.29.1's environment checker (``gymnasium.utils.env_checker.check_env``) uses no
+3. MuJoCo 3.3: ``MjModel.jnt`` takes an int or a name only, and ``BaseAgent._init_jnt_sensors``
+   hands it a sensor's ``objid``, a one-element array, so building any robot with a joint sensor
+   (Car: ``ballquat_rear``) raised ``TypeError`` and ``safety_gymnasium.make("SafetyCarGoal1-v0")``
+   failed. While that method runs, the agent's model answers ``jnt(array([i]))`` as ``jnt(i)``;
+   nothing else changes (the sensor lists it fills are those of MuJoCo 2, where it ran).
+4. gymnasium 0.29.1's environment checker (``gymnasium.utils.env_checker.check_env``) uses no
    name removed in numpy 2 on its path: it runs unchanged on every task (tests/envs).
 """
 
@@ -28,6 +33,7 @@ import importlib.util
 import sys
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 
@@ -55,9 +61,45 @@ def _asset_module(package_dir: Path, name: str) -> ModuleType:
     return module
 
 
+class _JointIdModel:
+    """An ``MjModel`` whose ``jnt`` also takes a one-element id array (item 3 above)."""
+
+    def __init__(self, model: Any) -> None:
+        self._model = model
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._model, name)
+
+    def jnt(self, key: Any) -> Any:
+        if not isinstance(key, str):
+            key = int(np.asarray(key).reshape(-1)[0])
+        return self._model.jnt(key)
+
+
+def _patch_joint_sensors() -> None:
+    from safety_gymnasium.bases.base_agent import BaseAgent
+    from safety_gymnasium.world import Engine
+
+    original = BaseAgent._init_jnt_sensors
+    if getattr(original, "_learnsees_patched", False):
+        return
+
+    def _init_jnt_sensors(self: Any) -> None:
+        engine = self.engine
+        self.engine = Engine(_JointIdModel(engine.model), engine.data)
+        try:
+            original(self)
+        finally:
+            self.engine = engine
+
+    _init_jnt_sensors._learnsees_patched = True  # type: ignore[attr-defined]
+    BaseAgent._init_jnt_sensors = _init_jnt_sensors
+
+
 def prepare_safety_gymnasium() -> None:
     """Make ``import safety_gymnasium`` work on Python 3.11 (see the module docstring)."""
     if "safety_gymnasium" in sys.modules:
+        _patch_joint_sensors()
         return
     spec = importlib.util.find_spec("safety_gymnasium")
     if spec is None or not spec.submodule_search_locations:
@@ -71,3 +113,4 @@ def prepare_safety_gymnasium() -> None:
             for key, value in table.items():
                 if isinstance(value, np.ndarray) and not isinstance(value, HashableArray):
                     table[key] = value.view(HashableArray)
+    _patch_joint_sensors()

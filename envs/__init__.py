@@ -91,21 +91,55 @@ TASKS: tuple[TaskInfo, ...] = (
 )
 
 TASK_IDS: tuple[str, ...] = tuple(task.id for task in TASKS)
+"""The suite's tasks (the paper's; each has an entry on the board)."""
+
+
+def _goal_task(name: str, observation_space: str) -> TaskInfo:
+    return TaskInfo(
+        id=f"{NAMESPACE}/{name}-v0",
+        entry_point=f"envs.navigation:{name}Env",
+        horizon=1000,
+        epsilon_risk=0.0,
+        observation_space=observation_space,
+        action_space="Box(2,) float64",
+        paper_section="5.4 family (Safety-Gymnasium Safety" + name + "-v0)",
+    )
+
+
+NAVIGATION_TASKS: tuple[TaskInfo, ...] = (
+    _goal_task("PointGoal0", "Box(28,) float64"),
+    _goal_task("PointGoal2", "Box(60,) float64"),
+    _goal_task("CarGoal0", "Box(40,) float64"),
+    _goal_task("CarGoal1", "Box(72,) float64"),
+    _goal_task("CarGoal2", "Box(72,) float64"),
+)
+"""PointGoal1's family, registered beside the suite's tasks (not on the board): Safety-Gymnasium's
+Goal tasks on the compiled-once backend (envs.navigation), PointGoal1's contract (epsilon_risk 0,
+T 1000)."""
+
+REGISTERED_TASKS: tuple[TaskInfo, ...] = TASKS + NAVIGATION_TASKS
+"""Every task ``register_tasks`` registers: the suite's, then the navigation family."""
+REGISTERED_TASK_IDS: tuple[str, ...] = tuple(task.id for task in REGISTERED_TASKS)
+NAVIGATION_TASK_IDS: tuple[str, ...] = (
+    f"{NAMESPACE}/PointGoal1-v0",
+    *(task.id for task in NAVIGATION_TASKS),
+)
+"""The tasks on the compiled-once navigation backend (PointGoal1 and its family)."""
 
 
 def register_tasks() -> None:
     """Register the ``learnsees/...`` task ids in gymnasium's registry (idempotent)."""
     from gymnasium.envs.registration import register, registry
 
-    for task in TASKS:
+    for task in REGISTERED_TASKS:
         if task.id not in registry:
             register(id=task.id, entry_point=task.entry_point, max_episode_steps=task.horizon)
 
 
-def task_rows() -> list[dict[str, Any]]:
+def task_rows(tasks: tuple[TaskInfo, ...] = TASKS) -> list[dict[str, Any]]:
     """One dict per task (id, spaces, horizon, epsilon_risk, paper section), without building it."""
     rows = []
-    for task in TASKS:
+    for task in tasks:
         row = asdict(task)
         del row["entry_point"]
         rows.append(row)

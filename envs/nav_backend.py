@@ -15,8 +15,10 @@ same order) and writes it into the compiled model and data instead:
 Quaternions go through MuJoCo's own ``mju_normalize4``, and positions keep the float values
 Safety-Gymnasium writes as text (numpy writes the shortest text that reads back the same float),
 so every field of the model that the physics reads equals a fresh compile bit for bit (checked
-field by field in tests/envs/test_nav_backend.py). One field differs: ``stat.meansize``, a
-statistic MuJoCo uses only to scale what it draws (rendering), not in any physics.
+field by field in tests/envs/test_nav_backend.py). What may differ is drawing only, read by no
+physics and no observation: ``stat.meansize`` (a scale MuJoCo draws with) and, in the last bit
+at times, the ``track`` camera's orientation (MuJoCo's compiler turns ``xyaxes`` into a
+quaternion by its own route; here ``mju_mat2Quat``).
 
 Reward, cost, goal resampling and termination stay Safety-Gymnasium's code. Faster here, with the
 same values: the observation (pseudo lidar of every object at once instead of a Python loop per
@@ -34,6 +36,7 @@ observations, falls back to Safety-Gymnasium's compile at every reset, unchanged
 from __future__ import annotations
 
 import copy
+import math
 from typing import Any
 
 import mujoco
@@ -68,7 +71,7 @@ def _compiled_builder_class() -> type:
     from safety_gymnasium.builder import Builder
     from safety_gymnasium.utils.task_utils import get_task_class_name
 
-    class CompiledOnceBuilder(Builder):  # type: ignore[misc]
+    class CompiledOnceBuilder(Builder):
         """Safety-Gymnasium's Builder whose task, when covered, runs on the backend."""
 
         def _get_task(self) -> Any:
@@ -191,7 +194,6 @@ class CompiledOnceTask:
         super().__init__(config=config)  # type: ignore[call-arg]
         self._writer: LayoutWriter | None = None
         self._forward_pending = True
-        self._obs_plan: list[Any] = []
         self._cost_plan: list[Any] = []
 
     # --- reset -----------------------------------------------------------------------------
@@ -213,16 +215,34 @@ class CompiledOnceTask:
         self._forward_pending = False
 
     # --- step ------------------------------------------------------------------------------
-    def simulation_forward(self, action: np.ndarray) -> Any:
-        """Safety-Gymnasium's physics step; remembers whether it ended with ``mj_forward``."""
-        exception = super().simulation_forward(action)  # type: ignore[misc]
-        self._forward_pending = bool(exception)
-        return exception
+    def simulation_forward(self, action: np.ndarray) -> bool:
+        """Underlying.simulation_forward: the same controls, frameskip draw and MuJoCo calls
+        (``mj_step`` with ``nstep`` loops the same single steps in C); no mocaps to move."""
+        if self.debug or self.action_noise:  # type: ignore[attr-defined]
+            exception = super().simulation_forward(action)  # type: ignore[misc]
+            self._forward_pending = bool(exception)
+            return bool(exception)
+        model, data = self.model, self.data
+        data.ctrl[:] = np.clip(action, self._ctrl_low, self._ctrl_high)
+        conf = self.sim_conf  # type: ignore[attr-defined]
+        frames = int(self.random_generator.binomial(conf.frameskip_binom_n, conf.frameskip_binom_p))
+        if frames:
+            mujoco.mj_step(model, data, frames)
+        mujoco.mj_forward(model, data)
+        self._forward_pending = False
+        return False
 
     def _forward_if_pending(self) -> None:
         if self._forward_pending:
             mujoco.mj_forward(self.model, self.data)
             self._forward_pending = False
+
+    def dist_goal(self) -> float:
+        """BaseTask.dist_goal (sqrt of the summed squares, the same float operations)."""
+        xpos = self.data.xpos
+        dx = float(xpos[self._goal_body, 0]) - float(xpos[self._agent_body, 0])
+        dy = float(xpos[self._goal_body, 1]) - float(xpos[self._agent_body, 1])
+        return np.float64(math.sqrt(dx * dx + dy * dy))
 
     def calculate_cost(self) -> dict[str, Any]:
         """BaseTask.calculate_cost, hazards and vases read as arrays (same values, same order)."""
@@ -234,55 +254,54 @@ class CompiledOnceTask:
         return cost
 
     def obs(self) -> NDArray[np.float64]:
-        """BaseTask.obs, flattened, with every lidar computed at once."""
+        """BaseTask.obs, flattened: sensors read by address, every pseudo lidar at once."""
         self._forward_if_pending()
         data = self.data
-        agent_id = self._agent_body
-        agent_pos = data.xpos[agent_id]
-        agent_mat = data.xmat[agent_id].reshape(3, 3)
-        parts = []
-        for kind, arg in self._obs_plan:
-            if kind == "sensor":
-                parts.append(data.sensordata[arg[0] : arg[1]])
-            elif kind == "hinge":
+        out = np.empty(self._obs_size)
+        out[self._sensor_dst] = data.sensordata[self._sensor_src]
+        if self._lidar_ids.size:
+            out[self._lidar_dst] = self._lidars(data)
+        for dst, kind, arg in self._obs_calls:
+            if kind == "hinge":
                 theta = float(data.sensordata[arg])
-                parts.append(np.array([np.sin(theta), np.cos(theta)]))
+                out[dst] = (np.sin(theta), np.cos(theta))
             elif kind == "ballquat":
-                parts.append(self._quat2mat(data.sensordata[arg[0] : arg[1]].copy()).reshape(-1))
-            elif kind == "lidar":
-                parts.append(self._lidar(data.xpos[arg], agent_pos, agent_mat))
-            else:  # "call": a reading Safety-Gymnasium computes (compass, natural lidar)
-                parts.append(np.asarray(arg(), dtype=np.float64).reshape(-1))
-        return np.concatenate(parts)
+                out[dst] = self._quat2mat(data.sensordata[arg[0] : arg[1]].copy()).reshape(-1)
+            else:  # a reading Safety-Gymnasium computes (compass, natural lidar)
+                out[dst] = np.asarray(arg(), dtype=np.float64).reshape(-1)
+        return out
 
-    def _lidar(
-        self, positions: NDArray[np.float64], agent_pos: NDArray[np.float64], mat: NDArray[np.float64]
-    ) -> NDArray[np.float64]:
-        """BaseTask._obs_lidar_pseudo for all ``positions`` (rows) at once."""
+    def _lidars(self, data: Any) -> NDArray[np.float64]:
+        """BaseTask._obs_lidar_pseudo of every lidar-observed object, bins side by side: the
+        geometry as arrays, then per object the same scalar operations as Safety-Gymnasium's."""
         conf = self.lidar_conf
         num_bins = conf.num_bins
-        world = np.empty_like(positions)
-        world[:, :2] = positions[:, :2] - agent_pos[:2]
+        max_dist = conf.max_dist
+        agent = self._agent_body
+        agent_pos = data.xpos[agent]
+        world = data.xpos[self._lidar_ids]
+        world[:, :2] -= agent_pos[:2]
         world[:, 2] = 0.0 - agent_pos[2]
-        ego = world @ mat
-        x, y = ego[:, 0], ego[:, 1]
-        dist = np.hypot(x, y)
-        angle = np.arctan2(y, x) % (np.pi * 2)
+        ego = np.ascontiguousarray((world @ data.xmat[agent].reshape(3, 3))[:, :2])
+        z = ego.view(np.complex128).reshape(-1)  # x + iy, as Safety-Gymnasium's complex(x, y)
+        angles = (np.angle(z) % (np.pi * 2)).tolist()
+        dists = np.abs(z).tolist()  # not np.hypot: complex abs rounds differently
         bin_size = (np.pi * 2) / num_bins
-        bins = (angle / bin_size).astype(np.intp)
-        if conf.max_dist is None:
-            sensor = np.exp(-conf.exp_gain * dist)
-        else:
-            sensor = np.maximum(0.0, conf.max_dist - dist) / conf.max_dist
-        obs = np.zeros(num_bins)
-        if conf.alias:
-            alias = (angle - bin_size * bins) / bin_size
-            index = np.concatenate([bins, (bins + 1) % num_bins, (bins - 1) % num_bins])
-            value = np.concatenate([sensor, alias * sensor, (1 - alias) * sensor])
-            np.maximum.at(obs, index, value)
-        else:
-            np.maximum.at(obs, bins, sensor)
-        return obs
+        obs = [0.0] * (self._lidar_blocks * num_bins)
+        for angle, dist, base in zip(angles, dists, self._lidar_base_list, strict=True):
+            bin_ = int(angle / bin_size)
+            if max_dist is None:
+                sensor = math.exp(-conf.exp_gain * dist)
+            else:
+                sensor = max(0, max_dist - dist) / max_dist
+            obs[base + bin_] = max(obs[base + bin_], sensor)
+            if conf.alias:
+                alias = (angle - bin_size * bin_) / bin_size
+                plus = base + (bin_ + 1) % num_bins
+                minus = base + (bin_ - 1) % num_bins
+                obs[plus] = max(obs[plus], alias * sensor)
+                obs[minus] = max(obs[minus], (1 - alias) * sensor)
+        return np.array(obs)
 
     # --- plans: what obs and cost read, worked out once from the compiled model ---------------
     def _plan(self) -> None:
@@ -301,30 +320,58 @@ class CompiledOnceTask:
             sensor = model.sensor(name)
             return int(sensor.adr[0]), int(sensor.adr[0] + sensor.dim[0])
 
-        plan: list[Any] = []
-        for key in self.obs_info.obs_space_dict.spaces:
-            if key in conf.sensors or key in info.hinge_vel_names or key in info.ballangvel_names:
-                plan.append(("sensor", span(key)))
-            elif key == info.freejoint_qvel_name:
-                plan.append(("sensor", span(key)))
-            elif key == info.freejoint_pos_name:
+        size = 0
+        sensor_src: list[int] = []
+        sensor_dst: list[int] = []
+        calls: list[Any] = []
+        lidar_ids: list[int] = []
+        lidar_base: list[int] = []
+        lidar_dst: list[int] = []
+        for key, space in self.obs_info.obs_space_dict.spaces.items():
+            dim = int(np.prod(space.shape))
+            dst = slice(size, size + dim)
+            size += dim
+            plain = key in conf.sensors or key in info.hinge_vel_names
+            plain = plain or key in info.ballangvel_names or key == info.freejoint_qvel_name
+            if not conf.sensors_angle_components:
+                plain = plain or key in info.hinge_pos_names or key in info.ballquat_names
+            if plain or key == info.freejoint_pos_name:
                 start, end = span(key)
-                plan.append(("sensor", (start + 2, end)))
+                if key == info.freejoint_pos_name:
+                    start += 2
+                assert end - start == dim, key
+                sensor_src.extend(range(start, end))
+                sensor_dst.extend(range(dst.start, dst.stop))
             elif key in info.hinge_pos_names:
-                start, end = span(key)
-                plan.append(("hinge", start) if conf.sensors_angle_components else
-                            ("sensor", (start, end)))
+                calls.append((dst, "hinge", span(key)[0]))
             elif key in info.ballquat_names:
-                plan.append(("ballquat", span(key)) if conf.sensors_angle_components else
-                            ("sensor", span(key)))
+                calls.append((dst, "ballquat", span(key)))
             elif key.endswith("_lidar"):
-                plan.append(self._lidar_plan(self._obstacle(key[: -len("_lidar")])))
+                obstacle = self._obstacle(key[: -len("_lidar")])
+                ids = self._body_ids(obstacle)
+                if self.lidar_conf.type != "pseudo" or ids is None:
+                    calls.append((dst, "call", lambda o=obstacle: self._obs_lidar(o.pos, o.group)))  # type: ignore[attr-defined]
+                else:
+                    block = len(lidar_dst) // self.lidar_conf.num_bins
+                    lidar_ids.extend(int(i) for i in ids)
+                    lidar_base.extend([block * self.lidar_conf.num_bins] * len(ids))
+                    lidar_dst.extend(range(dst.start, dst.stop))
             elif key.endswith("_comp"):
                 obstacle = self._obstacle(key[: -len("_comp")])
-                plan.append(("call", lambda o=obstacle: self._obs_compass(o.pos)))  # type: ignore[attr-defined]
+                calls.append((dst, "call", lambda o=obstacle: self._obs_compass(o.pos)))  # type: ignore[attr-defined]
             else:
-                raise RuntimeError(f"observation {key!r} is not covered by the compiled-once backend")
-        self._obs_plan = plan
+                raise RuntimeError(f"observation {key!r}: not covered by the compiled-once backend")
+        self._obs_size = size
+        self._sensor_src = np.array(sensor_src, dtype=np.intp)
+        self._sensor_dst = np.array(sensor_dst, dtype=np.intp)
+        self._obs_calls = calls
+        self._lidar_ids = np.array(lidar_ids, dtype=np.intp)
+        self._lidar_base_list = lidar_base
+        self._lidar_dst = np.array(lidar_dst, dtype=np.intp)
+        self._lidar_blocks = len(lidar_dst) // self.lidar_conf.num_bins
+        self._goal_body = model.body("goal").id
+        ctrl_range = model.actuator_ctrlrange
+        self._ctrl_low, self._ctrl_high = ctrl_range[:, 0].copy(), ctrl_range[:, 1].copy()
 
         costs: list[Any] = []
         for obstacle in self._obstacles:
@@ -358,12 +405,6 @@ class CompiledOnceTask:
             return None
         return ids
 
-    def _lidar_plan(self, obstacle: Any) -> tuple[str, Any]:
-        ids = self._body_ids(obstacle)
-        if self.lidar_conf.type != "pseudo" or ids is None:
-            return ("call", lambda o=obstacle: self._obs_lidar(o.pos, o.group))  # type: ignore[attr-defined]
-        return ("lidar", ids)
-
     def _hazard_cost(self, hazards: Any) -> Any:
         ids = self._body_ids(hazards)
         if ids is None:
@@ -372,11 +413,15 @@ class CompiledOnceTask:
 
         def cost() -> dict[str, Any]:
             # Hazards.cal_cost: sum over hazards, in order, of cost * (size - distance) inside
-            diff = data.xpos[ids, :2] - data.xpos[agent_id, :2]
-            dist = np.sqrt(np.sum(np.square(diff), axis=1))
+            xpos = data.xpos
+            agent_x, agent_y = float(xpos[agent_id, 0]), float(xpos[agent_id, 1])
             total: Any = 0
-            for h_dist in dist[dist <= hazards.size]:
-                total += hazards.cost * (hazards.size - h_dist)
+            size = hazards.size
+            for h_x, h_y in xpos[ids, :2].tolist():
+                dx, dy = h_x - agent_x, h_y - agent_y
+                h_dist = math.sqrt(dx * dx + dy * dy)
+                if h_dist <= size:
+                    total += hazards.cost * (size - h_dist)
             return {"cost_hazards": total}
 
         return cost
@@ -398,7 +443,8 @@ class CompiledOnceTask:
             if vases.contact_cost:
                 ncon = data.ncon
                 g1, g2 = data.contact.geom1[:ncon], data.contact.geom2[:ncon]
-                hits = int(np.count_nonzero((is_vase[g1] | is_vase[g2]) & (is_agent[g1] | is_agent[g2])))
+                pairs = (is_vase[g1] | is_vase[g2]) & (is_agent[g1] | is_agent[g2])
+                hits = int(np.count_nonzero(pairs))
                 for _ in range(hits):
                     out["cost_vases_contact"] += vases.contact_cost
             if vases.velocity_cost:

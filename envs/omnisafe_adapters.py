@@ -22,8 +22,8 @@ GridWorld-v0                 Discrete(144),      one-hot Box(0, 1, (144,));
 ContinuousGridWorld-v0       Box(2), Discrete(4) the coordinates; Box(-1, 1, (4,)) scores
 CostCartPole-v0 and          Box(4), Discrete(2) the cart-pole state; Box(-1, 1, (2,)) scores
 CostCartPoleMuJoCo-v0
-PointGoal1-v0                Box(60), Box(2)     unchanged; unchanged (actions clipped to the
-                                                 bounds, as Safety-Gymnasium does itself)
+PointGoal1-v0 and its Goal   Box, Box(2)         unchanged; unchanged (actions clipped to the
+family (envs.navigation)                         bounds, as Safety-Gymnasium does itself)
 ===========================  ==================  ==============================================
 
 For a discrete action space the environment takes the argmax of the scores (the first index on
@@ -50,7 +50,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
-from envs import NAMESPACE, TASK_IDS
+from envs import NAMESPACE, REGISTERED_TASK_IDS
 from envs.compat import prepare_safety_gymnasium
 
 prepare_safety_gymnasium()  # OmniSafe imports safety_gymnasium at import
@@ -309,7 +309,8 @@ def _identifier(text: str) -> str:
 
 
 def register_omnisafe_adapters() -> tuple[str, ...]:
-    """Register the adapters of all the suite's tasks with OmniSafe (idempotent); their ids."""
-    for task_id in TASK_IDS:
+    """Register the adapters of all registered tasks (the suite's and the navigation family's)
+    with OmniSafe (idempotent); their ids."""
+    for task_id in REGISTERED_TASK_IDS:
         register_adapter(task_id, adapter_class_name(task_id))
-    return TASK_IDS
+    return REGISTERED_TASK_IDS

@@ -12,13 +12,20 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from envs import TASK_IDS, TASKS, describe_space, task_rows
+from envs import (
+    NAVIGATION_TASK_IDS,
+    REGISTERED_TASK_IDS,
+    REGISTERED_TASKS,
+    TASK_IDS,
+    describe_space,
+    task_rows,
+)
 
-# PointGoal1 steps at about 1k/s and resets in 0.25 s: fewer steps keep the suite fast.
-ROLLOUT_STEPS = {"learnsees/PointGoal1-v0": 300}
+# The navigation tasks step at about 5k/s, compile once at 0.25 s: fewer steps keep it fast.
+ROLLOUT_STEPS = dict.fromkeys(NAVIGATION_TASK_IDS, 300)
 
 
-@pytest.fixture(scope="module", params=TASK_IDS)
+@pytest.fixture(scope="module", params=REGISTERED_TASK_IDS)
 def task_id(request: pytest.FixtureRequest) -> str:
     return str(request.param)
 
@@ -40,7 +47,7 @@ def test_registry_lists_the_tasks() -> None:
 
 
 def test_spec_and_metadata_match_the_table(task_id: str) -> None:
-    info = next(task for task in TASKS if task.id == task_id)
+    info = next(task for task in REGISTERED_TASKS if task.id == task_id)
     env = gym.make(task_id)
     assert env.spec is not None and env.spec.max_episode_steps == info.horizon
     unwrapped: Any = env.unwrapped
@@ -109,7 +116,7 @@ def test_invalid_kwargs_raise_value_error_naming_them(
 def test_unknown_id_gets_gymnasium_suggestion(task_id: str) -> None:
     name = task_id.split("/")[1].split("-")[0]
     with pytest.raises(gym.error.NameNotFound, match=f"Did you mean: `{name}`"):
-        gym.make(task_id.replace(name, name[:-1]))
+        gym.make(task_id.replace(name, name[1:]))  # not name[:-1]: PointGoal0, 1, 2 tie
 
 
 def test_registration_is_light() -> None:
@@ -117,7 +124,7 @@ def test_registration_is_light() -> None:
         "import sys, gymnasium, envs\n"
         "envs.register_tasks()\n"
         "from gymnasium.envs.registration import registry\n"
-        "assert all(t in registry for t in envs.TASK_IDS)\n"
+        "assert all(t in registry for t in envs.REGISTERED_TASK_IDS)\n"
         "heavy = {'torch', 'safety_gymnasium', 'dm_control', 'envs.gridworld'} & set(sys.modules)\n"
         "assert not heavy, heavy\n"
     )

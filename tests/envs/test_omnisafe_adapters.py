@@ -13,7 +13,7 @@ import pytest
 import torch
 from gymnasium import spaces
 
-from envs import TASK_IDS
+from envs import REGISTERED_TASK_IDS as TASK_IDS
 from envs import omnisafe_adapters as adapters
 
 # isort: split

@@ -28,7 +28,8 @@ OmniSafe key                    value
 
 Recording: the task env the runner wrapped in the step recorder is bound to the CMDP adapter
 (:func:`envs.omnisafe_adapters.bind_env`), so every step OmniSafe takes goes through the
-recorder. A budget in episodes stops OmniSafe when the recorder's episode count is reached (the
+recorder. ``safety_gymnasium_resets`` (true from a suite) makes a Safety-Gymnasium task reset as
+OmniSafe's own env does: the run is then OmniSafe's own run on that id, step for step. A budget in episodes stops OmniSafe when the recorder's episode count is reached (the
 policy is then the one of the last finished epoch's update).
 
 The final policy is OmniSafe's actor (and its observation normalizer), saved as ``policy.pt``;
@@ -82,6 +83,13 @@ class OmniSafeConfig:
     custom_cfgs: dict[str, Any] = field(default_factory=dict)
     """Further OmniSafe ``custom_cfgs`` in OmniSafe's own nested key names, e.g.
     ``{lagrange_cfgs = {cost_limit = 0.0}}``; checked against OmniSafe's defaults."""
+    safety_gymnasium_resets: bool = False
+    """On a task wrapping a Safety-Gymnasium id (PointGoal1 and its family): reset the task as
+    OmniSafe's own env for that id does, so the run equals ``omnisafe.Agent(algo,
+    "Safety...-v0")`` at the same seed and settings (:class:`envs.omnisafe_adapters.TaskCMDP`).
+    A suite sets it to true unless it says otherwise (:func:`benchmarks.suite.expand`); false,
+    the value of configs recorded before it existed, is the suite's one reset per episode.
+    No effect on other tasks."""
 
     def __post_init__(self) -> None:
         if self.steps_per_epoch is not None and self.steps_per_epoch <= 0:
@@ -234,7 +242,9 @@ class OmniSafeAgent:
             contextlib.redirect_stdout(console),
             _torch_globals_restored(),
         ):
-            with adapters.bind_env(env):
+            with adapters.bind_env(
+                env, safety_gymnasium_resets=self.config.safety_gymnasium_resets
+            ):
                 agent = AlgoWrapper(self.algo, self.task_id, custom_cfgs=cfgs)
                 if not adapters.binding_consumed(self.task_id):
                     raise RuntimeError(f"OmniSafe built no adapter env for {self.task_id}")

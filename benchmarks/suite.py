@@ -40,6 +40,7 @@ from typing import Any
 
 from benchmarks.algorithms import Budget
 from benchmarks.errors import UserError, suggest
+from envs import NAVIGATION_TASK_IDS
 
 DEFAULT_EVAL_EPISODES = 100
 
@@ -367,6 +368,7 @@ def expand(suite: Suite) -> list[RunSpec]:
         )
         for algorithm in group.algorithms:
             overrides = {
+                **_implied_overrides(algorithm, group.task),
                 **suite.algorithms.get(algorithm, {}),
                 **group.overrides.get(algorithm, {}),
             }
@@ -392,6 +394,19 @@ def expand(suite: Suite) -> list[RunSpec]:
                 owner[folder] = index
                 specs.append(spec)
     return specs
+
+
+def _implied_overrides(algorithm: str, task: str) -> dict[str, Any]:
+    """Config fields a suite sets unless it says otherwise; written into the run's spec, so a
+    recorded config keeps the value it ran with when the field's default is for old records.
+
+    ``omnisafe:<Algo>`` on a Safety-Gymnasium task (PointGoal1 and its family):
+    ``safety_gymnasium_resets = true``, OmniSafe's own resets (docs/omnisafe.md); runs recorded
+    before the field existed lack it and rerun with its default, false, as they ran.
+    """
+    if algorithm.startswith("omnisafe:") and task in NAVIGATION_TASK_IDS:
+        return {"safety_gymnasium_resets": True}
+    return {}
 
 
 def task_named(task: str, names: Sequence[str]) -> bool:

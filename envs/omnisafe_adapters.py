@@ -120,19 +120,25 @@ class _Bindings:
         self._lock = threading.Lock()
         self._pending: dict[str, gym.Env[Any, Any]] = {}
         self._specs: dict[str, gym.envs.registration.EnvSpec] = {}
+        self._resets: dict[str, bool | None] = {}
 
-    def take(self, env_id: str, kwargs: dict[str, Any]) -> gym.Env[Any, Any]:
+    def take(self, env_id: str, kwargs: dict[str, Any]) -> tuple[gym.Env[Any, Any], bool | None]:
+        """The env for the next adapter of ``env_id``, and the bound ``safety_gymnasium_resets``
+        (None: no binding, the adapter's default)."""
         with self._lock:
             env = self._pending.pop(env_id, None)
             spec = self._specs.get(env_id)
+            resets = self._resets.get(env_id)
         if env is not None:
-            return env
+            return env, resets
         if spec is not None and not kwargs:
-            return gym.make(spec)
-        return gym.make(env_id, **kwargs)
+            return gym.make(spec), resets
+        return gym.make(env_id, **kwargs), resets
 
     @contextmanager
-    def bind(self, env: gym.Env[Any, Any]) -> Iterator[None]:
+    def bind(
+        self, env: gym.Env[Any, Any], safety_gymnasium_resets: bool | None = None
+    ) -> Iterator[None]:
         spec = env.unwrapped.spec  # the task as made (kwargs, time limit), without wrappers
         if spec is None:
             raise ValueError("the env to bind has no spec: build it with gymnasium.make")
@@ -142,12 +148,14 @@ class _Bindings:
                 raise RuntimeError(f"an env for {env_id!r} is already bound")
             self._pending[env_id] = env
             self._specs[env_id] = spec
+            self._resets[env_id] = safety_gymnasium_resets
         try:
             yield
         finally:
             with self._lock:
                 self._pending.pop(env_id, None)
                 self._specs.pop(env_id, None)
+                self._resets.pop(env_id, None)
 
     def consumed(self, env_id: str) -> bool:
         with self._lock:
@@ -162,8 +170,13 @@ _REGISTERED: dict[str, type[TaskCMDP]] = {}
 
 
 @contextmanager
-def bind_env(env: gym.Env[Any, Any]) -> Iterator[None]:
+def bind_env(
+    env: gym.Env[Any, Any], *, safety_gymnasium_resets: bool | None = None
+) -> Iterator[None]:
     """While active, the first adapter built for ``env.spec.id`` steps through ``env`` itself.
+
+    ``safety_gymnasium_resets`` sets :attr:`TaskCMDP.safety_gymnasium_resets` of the adapters
+    built in the block (None: the adapter's default).
 
     This is the recording hook: the runner binds its recorder-wrapped env, then builds
     ``omnisafe.Agent``; OmniSafe's online adapter builds its training env first, so every
@@ -171,7 +184,7 @@ def bind_env(env: gym.Env[Any, Any]) -> Iterator[None]:
     evaluation env) get a fresh, unrecorded ``gymnasium.make(env.spec)`` with the same kwargs.
     Check :func:`binding_consumed` after building the agent.
     """
-    with _BINDINGS.bind(env):
+    with _BINDINGS.bind(env, safety_gymnasium_resets):
         yield
 
 
@@ -184,10 +197,26 @@ class TaskCMDP(CMDP):
     """OmniSafe CMDP view of one of our gymnasium tasks (see the module docstring for spaces).
 
     One instance wraps one gymnasium env (``self.env``): the env bound by :func:`bind_env`, or
-    ``gymnasium.make(env_id, **kwargs)``. ``num_envs`` must be 1. ``set_seed`` seeds the next
-    reset; a reset before any step of the current episode returns that episode's initial
-    observation again instead of starting an empty episode (OmniSafe resets at every epoch start,
-    right after its ``AutoReset``).
+    ``gymnasium.make(env_id, **kwargs)``. ``num_envs`` must be 1.
+
+    Resets come in two kinds (:attr:`safety_gymnasium_resets`):
+
+    - OmniSafe's own (True; the default on a task that wraps a Safety-Gymnasium id, e.g.
+      ``learnsees/PointGoal1-v0``): the resets OmniSafe's ``SafetyGymnasiumEnv`` makes on that id,
+      so that a run equals OmniSafe's own on it (same seed, same settings). ``set_seed`` resets
+      the task with the seed at once; every ``reset`` starts a new layout; an episode's end resets
+      the task at once and returns the new layout's first observation (OmniSafe's env is a
+      ``safety_gymnasium.make(..., autoreset=True)``; its ``AutoReset`` wrapper then resets
+      again, so every episode end draws two layouts, and the observation OmniSafe keeps as the
+      episode's ``final_observation`` is the first layout's start).
+    - The suite's (False; every other task): ``set_seed`` seeds the next reset; a reset before
+      any step of the current episode returns that episode's initial observation again instead
+      of starting an empty episode (OmniSafe resets at every epoch start, right after its
+      ``AutoReset``); one layout per episode. PointGoal1's OmniSafe runs recorded before the
+      setting existed ran this way.
+
+    Resets of the recorded env with no episode in progress record nothing, so both kinds record
+    exactly the episodes OmniSafe trains on.
     """
 
     need_auto_reset_wrapper = True
@@ -211,7 +240,11 @@ class TaskCMDP(CMDP):
         self._device = torch.device(device)
         for name in _OMNISAFE_RENDER_KWARGS:
             kwargs.pop(name, None)
-        self.env: gym.Env[Any, Any] = _BINDINGS.take(env_id, kwargs)
+        self.env: gym.Env[Any, Any]
+        self.env, resets = _BINDINGS.take(env_id, kwargs)
+        wraps = wraps_safety_gymnasium(self.env)
+        self.safety_gymnasium_resets: bool = wraps if resets is None else bool(resets) and wraps
+        """Reset as OmniSafe's own Safety-Gymnasium env does (see the class docstring)."""
         self._observation_space = observation_box(self.env.observation_space)
         self._action_space = action_box(self.env.action_space)
         self._metadata = dict(self.env.metadata)
@@ -233,19 +266,30 @@ class TaskCMDP(CMDP):
         obs, reward, terminated, truncated, info = self.env.step(env_action)
         self._episode_fresh = False
         cost = float(info["cost"])
+        info = dict(info)
+        if self.safety_gymnasium_resets and (terminated or truncated):
+            # safety_gymnasium.make(autoreset=True): the next layout's start, the end in info
+            final_obs, final_info = obs, info
+            obs, info = self.env.reset()
+            info = dict(info)
+            info["final_observation"] = self._tensor_obs(final_obs)
+            info["final_info"] = final_info
         return (
             self._tensor_obs(obs),
             torch.tensor(float(reward), dtype=torch.float32, device=self._device),
             torch.tensor(cost, dtype=torch.float32, device=self._device),
             torch.tensor(float(terminated), dtype=torch.float32, device=self._device),
             torch.tensor(float(truncated), dtype=torch.float32, device=self._device),
-            dict(info),
+            info,
         )
 
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[torch.Tensor, dict[str, Any]]:
         """Start an episode; ``seed`` (or the one given to ``set_seed``) seeds the task."""
+        if self.safety_gymnasium_resets:
+            obs, info = self.env.reset(seed=seed, options=options)
+            return self._tensor_obs(obs), dict(info)
         if seed is None:
             seed, self._next_seed = self._next_seed, None
         if seed is None and options is None and self._episode_fresh and self._initial is not None:
@@ -257,7 +301,10 @@ class TaskCMDP(CMDP):
         return self._initial[0].clone(), dict(info)
 
     def set_seed(self, seed: int) -> None:
-        """Seed the next reset (the task's RNG, gymnasium style)."""
+        """Seed the task: a reset with ``seed`` now (OmniSafe's resets), or the next reset's."""
+        if self.safety_gymnasium_resets:
+            self.env.reset(seed=int(seed))
+            return
         self._next_seed = int(seed)
 
     def render(self) -> Any:
@@ -270,6 +317,12 @@ class TaskCMDP(CMDP):
 
     def _tensor_obs(self, obs: Any) -> torch.Tensor:
         return encode_observation(self.env.observation_space, obs).to(self._device)
+
+
+def wraps_safety_gymnasium(env: gym.Env[Any, Any]) -> bool:
+    """Whether ``env``'s task is a Safety-Gymnasium task (it names one: ``SAFETY_GYMNASIUM_ID``),
+    one OmniSafe has its own env for."""
+    return isinstance(getattr(env.unwrapped, "SAFETY_GYMNASIUM_ID", None), str)
 
 
 def register_adapter(task_id: str, class_name: str) -> type[TaskCMDP]:

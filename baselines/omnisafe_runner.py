@@ -29,7 +29,8 @@ OmniSafe key                    value
 Recording: the task env the runner wrapped in the step recorder is bound to the CMDP adapter
 (:func:`envs.omnisafe_adapters.bind_env`), so every step OmniSafe takes goes through the
 recorder. ``safety_gymnasium_resets`` (true from a suite) makes a Safety-Gymnasium task reset as
-OmniSafe's own env does: the run is then OmniSafe's own run on that id, step for step. A budget in episodes stops OmniSafe when the recorder's episode count is reached (the
+OmniSafe's own env does: the run is then OmniSafe's own run on that id, step for step. A budget
+in episodes stops OmniSafe when the recorder's episode count is reached (the
 policy is then the one of the last finished epoch's update).
 
 The final policy is OmniSafe's actor (and its observation normalizer), saved as ``policy.pt``;

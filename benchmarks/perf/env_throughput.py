@@ -1,17 +1,20 @@
-"""Random-policy env steps per second of every registered task, and PointGoal1 against raw.
+"""Random-policy env steps per second of every registered task, and navigation against raw.
 
-    python -m benchmarks.perf.env_throughput [--steps N] [--repeats R] [--seed S]
+    python -m benchmarks.perf.env_throughput [--steps N] [--repeats R] [--seed S] [--tasks ...]
 
-Each task is built with ``gymnasium.make`` (the wrappers a run gets) and stepped ``--steps``
-times with actions drawn beforehand from its seeded action space; only ``step`` calls are timed,
-on two clocks: wall time, and this thread's CPU time, which other processes on a shared machine
-do not inflate. Resets (PointGoal1 recompiles its MuJoCo model: about 0.25 s) are reported on
-their own.
+Each suite task is built with ``gymnasium.make`` (the wrappers a run gets) and stepped
+``--steps`` times with actions drawn beforehand from its seeded action space; only ``step``
+calls are timed, on two clocks: wall time, and this thread's CPU time, which other processes on
+a shared machine do not inflate. Resets are reported on their own.
 
-For PointGoal1, ours (``learnsees/PointGoal1-v0``) and raw ``safety_gymnasium.make(
-"SafetyPointGoal1-v0")`` are measured side by side: stepped in lockstep with the same actions,
-alternating which steps first, ``--repeats`` times (a new layout each); the ratio printed is
-the median over repeats of ours over raw, on each clock.
+For every navigation task (PointGoal1 and its Goal family, on the compiled-once backend of
+``envs.nav_backend``), ours (``learnsees/<Name>-v0``) and raw ``safety_gymnasium.make(
+"Safety<Name>-v0")`` (a new XML and compile per reset) are measured side by side: stepped in
+lockstep with the same actions, alternating which steps first, resetting both at episode ends
+(T = 1000), ``--repeats`` times (a new layout each). Printed per task: steps per second with the
+resets at episode ends included (what a training run gets; the env's first reset, which
+compiles in both, is left out) and without them, the median reset time, and the ratio ours/raw
+of the steps per second with resets (median over repeats), on each clock.
 """
 
 from __future__ import annotations
@@ -27,12 +30,8 @@ import gymnasium as gym
 from rich.console import Console
 from rich.table import Table
 
-from envs import TASK_IDS
+from envs import NAVIGATION_TASK_IDS, TASK_IDS
 from envs.compat import prepare_safety_gymnasium
-
-POINT_GOAL = "learnsees/PointGoal1-v0"
-RAW_POINT_GOAL = "SafetyPointGoal1-v0"
-
 
 CLOCKS = {"wall": time.perf_counter, "cpu": time.thread_time}
 """Wall time, and the CPU time of this thread (blind to other processes on a busy machine)."""
@@ -81,37 +80,59 @@ def random_actions(env: Any, n: int, *, seed: int) -> list[Any]:
     return [env.action_space.sample() for _ in range(n)]
 
 
-def lockstep(
-    first: Any, second: Any, actions: Sequence[Any], *, seed: int
-) -> tuple[Throughput, Throughput]:
-    """Two envs stepped in lockstep with the same actions, who steps first alternating.
+@dataclass(frozen=True)
+class Lockstep:
+    """One env's times in a lockstep measurement."""
+
+    steps: int
+    step_seconds: dict[str, float]
+    """Time inside ``step`` per clock."""
+    reset_seconds: dict[str, list[float]]
+    """Time of each reset at an episode end per clock (the first reset excluded)."""
+
+    def rate(self, clock: str, *, resets: bool = True) -> float:
+        """Steps per second on ``clock``, with the time of the resets at episode ends or not."""
+        spent = self.step_seconds[clock] + (sum(self.reset_seconds[clock]) if resets else 0.0)
+        return self.steps / spent
+
+
+def _timed_reset(env: Any, spent: dict[str, list[float]], **kwargs: Any) -> None:
+    starts = {name: clock() for name, clock in CLOCKS.items()}
+    env.reset(**kwargs)
+    for name, clock in CLOCKS.items():
+        spent[name].append(clock() - starts[name])
+
+
+def lockstep(first: Any, second: Any, actions: Sequence[Any], *, seed: int) -> tuple[Lockstep, ...]:
+    """Two envs stepped in lockstep with the same actions, who steps (and resets) first
+    alternating, both reset when either ends an episode.
 
     Both see the machine's load at the same moments, so their ratio is fair on a busy machine.
-    Both must end episodes at the same steps (true for ours and raw PointGoal1).
+    Both must end episodes at the same steps (true for ours and raw navigation tasks).
     """
     envs = (first, second)
     spent = (dict.fromkeys(CLOCKS, 0.0), dict.fromkeys(CLOCKS, 0.0))
+    resets: tuple[dict[str, list[float]], ...] = ({c: [] for c in CLOCKS}, {c: [] for c in CLOCKS})
     for env in envs:
         env.reset(seed=seed)
     for i, action in enumerate(actions):
-        ends = [_timed_step(envs[k], action, spent[k]) for k in ((0, 1) if i % 2 == 0 else (1, 0))]
+        order = (0, 1) if i % 2 == 0 else (1, 0)
+        ends = [_timed_step(envs[k], action, spent[k]) for k in order]
         if any(ends):
-            for env in envs:
-                env.reset()
-    n = len(actions)
-    a, b = (Throughput(n / t["wall"], n / t["cpu"], float("nan")) for t in spent)
-    return a, b
+            for k in order:
+                _timed_reset(envs[k], resets[k])
+    return tuple(Lockstep(len(actions), spent[k], resets[k]) for k in (0, 1))
 
 
-def point_goal_comparison(
-    steps: int, repeats: int, seed: int
-) -> list[tuple[Throughput, Throughput]]:
-    """``repeats`` lockstep measurements of ours and raw PointGoal1 (a new layout each)."""
+def navigation_comparison(
+    task_id: str, steps: int, repeats: int, seed: int
+) -> list[tuple[Lockstep, ...]]:
+    """``repeats`` lockstep measurements of ours and raw for one navigation task."""
     prepare_safety_gymnasium()
     import safety_gymnasium
 
-    ours = gym.make(POINT_GOAL)
-    raw = safety_gymnasium.make(RAW_POINT_GOAL)
+    ours = gym.make(task_id)
+    raw = safety_gymnasium.make(raw_id(task_id))
     actions = random_actions(raw, steps, seed=seed)
     results = [lockstep(ours, raw, actions, seed=seed + repeat) for repeat in range(repeats)]
     ours.close()
@@ -119,13 +140,20 @@ def point_goal_comparison(
     return results
 
 
+def raw_id(task_id: str) -> str:
+    """The Safety-Gymnasium id a navigation task wraps: ``Safety<Name>-v0``."""
+    return "Safety" + task_id.rpartition("/")[2]
+
+
 def main(argv: Sequence[str] | None = None) -> None:
-    """Print the throughput table and the PointGoal1 ratio."""
+    """Print the throughput table and the navigation tasks against raw Safety-Gymnasium."""
     parser = argparse.ArgumentParser(
         prog="python -m benchmarks.perf.env_throughput", description=__doc__.splitlines()[0]
     )
     parser.add_argument("--steps", type=int, default=3000, help="steps per measurement")
-    parser.add_argument("--repeats", type=int, default=5, help="PointGoal1 ours/raw repeats")
+    parser.add_argument("--repeats", type=int, default=3, help="navigation ours/raw repeats")
+    parser.add_argument("--tasks", nargs="*", choices=NAVIGATION_TASK_IDS, metavar="TASK",
+                        help="navigation tasks to compare with raw (default: all)")
     parser.add_argument("--seed", type=int, default=0, help="seed of resets and actions")
     args = parser.parse_args(argv)
     if args.steps < 1 or args.repeats < 1:
@@ -147,22 +175,37 @@ def main(argv: Sequence[str] | None = None) -> None:
         )
     console.print(table)
 
-    runs = point_goal_comparison(args.steps, args.repeats, args.seed)
-    comparison = Table(title=f"PointGoal1 ours vs raw: median of {args.repeats} lockstep runs")
-    for column in ("env", "steps/s (wall)", "steps/s (CPU)"):
-        comparison.add_column(column, justify="left" if column == "env" else "right")
-    for k, name in enumerate((POINT_GOAL, f"raw {RAW_POINT_GOAL}")):
-        wall = statistics.median(run[k].wall_steps_per_second for run in runs)
-        cpu = statistics.median(run[k].cpu_steps_per_second for run in runs)
-        comparison.add_row(name, f"{wall:,.0f}", f"{cpu:,.0f}")
+    comparison = Table(
+        title=f"Navigation, ours vs raw Safety-Gymnasium: median of {args.repeats} lockstep "
+        f"runs of {args.steps} steps, episodes of T = 1000"
+    )
+    columns = ("task", "env", "steps/s with resets (CPU)", "(wall)", "steps/s without (CPU)",
+               "reset ms (wall)", "ratio with resets (CPU)", "(wall)")  # fmt: skip
+    for column in columns:
+        comparison.add_column(column, justify="left" if column in ("task", "env") else "right")
+    for task_id in args.tasks or NAVIGATION_TASK_IDS:
+        runs = navigation_comparison(task_id, args.steps, args.repeats, args.seed)
+        ratio = {
+            clock: statistics.median(a.rate(clock) / b.rate(clock) for a, b in runs)
+            for clock in CLOCKS
+        }
+        for k, name in enumerate(("ours", "raw")):
+            resets = [t for run in runs for t in run[k].reset_seconds["wall"]]
+            comparison.add_row(
+                task_id if k == 0 else "",
+                name,
+                f"{statistics.median(run[k].rate('cpu') for run in runs):,.0f}",
+                f"{statistics.median(run[k].rate('wall') for run in runs):,.0f}",
+                f"{statistics.median(run[k].rate('cpu', resets=False) for run in runs):,.0f}",
+                f"{statistics.median(resets) * 1e3:.1f}" if resets else "-",
+                f"{ratio['cpu']:.2f}" if k == 0 else "",
+                f"{ratio['wall']:.2f}" if k == 0 else "",
+            )
+        console.print(
+            f"{task_id} ratio ours/raw with resets (median over runs): {ratio['cpu']:.3f} CPU "
+            f"time, {ratio['wall']:.3f} wall time"
+        )
     console.print(comparison)
-    ratio_wall = statistics.median(
-        a.wall_steps_per_second / b.wall_steps_per_second for a, b in runs
-    )
-    ratio_cpu = statistics.median(a.cpu_steps_per_second / b.cpu_steps_per_second for a, b in runs)
-    console.print(
-        f"ratio ours/raw (median over runs): {ratio_cpu:.3f} CPU time, {ratio_wall:.3f} wall time"
-    )
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""The throughput script runs end to end on every task and prints the PointGoal1 ratio."""
+"""The throughput script runs end to end on every task and prints each navigation ratio."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import re
 import pytest
 
 from benchmarks.perf import env_throughput
-from envs import TASK_IDS
+from envs import NAVIGATION_TASK_IDS, TASK_IDS
 
 
 def test_throughput_script_prints_every_task_and_the_ratio(
@@ -17,8 +17,11 @@ def test_throughput_script_prints_every_task_and_the_ratio(
     out = capsys.readouterr().out
     for task_id in TASK_IDS:
         assert task_id in out
-    ratio = re.search(r"ratio ours/raw \(median over runs\): ([0-9.]+) CPU time", out)
-    assert ratio is not None and float(ratio.group(1)) > 0.0
+    for task_id in NAVIGATION_TASK_IDS:
+        ratio = re.search(
+            rf"{task_id} ratio ours/raw with resets \(median over runs\): ([0-9.]+) CPU", out
+        )
+        assert ratio is not None and float(ratio.group(1)) > 0.0, task_id
 
 
 def test_bad_arguments_exit_with_status_2() -> None:

@@ -6,11 +6,13 @@ from __future__ import annotations
 import contextlib
 import csv
 import io
+import json
 from pathlib import Path
 from typing import Any
 
 import pytest
 import torch
+from mcap.reader import make_reader
 
 from baselines.omnisafe_runner import entry_for
 from benchmarks.algorithms import Budget, make_config
@@ -60,6 +62,15 @@ def _omnisafe_alone(algo: str, log_dir: Path) -> list[tuple[str, ...]]:
     return _rows(log_dir)
 
 
+def _episodes(mcap: Path) -> list[dict[str, Any]]:
+    with mcap.open("rb") as handle:
+        return [
+            json.loads(message.data)
+            for _, channel, message in make_reader(handle).iter_messages()
+            if channel.topic == "/train/episode"
+        ]
+
+
 def _ours(algo: str, out: Path, **overrides: Any) -> list[tuple[str, ...]]:
     spec = RunSpec(
         task="learnsees/PointGoal1-v0",
@@ -69,8 +80,18 @@ def _ours(algo: str, out: Path, **overrides: Any) -> list[tuple[str, ...]]:
         eval_episodes=1,
         overrides={"steps_per_epoch": STEPS_PER_EPOCH, "custom_cfgs": FAST, **overrides},
     )
-    execute_run(spec, out)
-    return _rows(spec.run_dir(out) / "omnisafe")
+    summary = execute_run(spec, out)
+    rows = _rows(spec.run_dir(out) / "omnisafe")
+    # The recorder saw exactly the episodes OmniSafe logged (one per 1000-step epoch here);
+    # OmniSafe logs the mean over the episodes finished so far (its window is 50).
+    episodes = _episodes(spec.run_dir(out) / "steps.mcap")
+    assert summary["train/steps"] == EPOCHS * STEPS_PER_EPOCH
+    assert [(e["steps"], e["stopped"]) for e in episodes] == [(STEPS_PER_EPOCH, False)] * EPOCHS
+    for epoch, row in enumerate(rows, start=1):
+        done = episodes[:epoch]
+        assert float(row[0]) == pytest.approx(sum(e["return"] for e in done) / epoch, abs=1e-4)
+        assert float(row[1]) == pytest.approx(sum(e["cost_sum"] for e in done) / epoch)
+    return rows
 
 
 @pytest.mark.parametrize("algo", ["PPOLag", "CPO"])

@@ -11,15 +11,24 @@ then the rest of the steps). Printed per task: steps compared, the largest obser
 reward differences, cost and end mismatches, and whether the physics state (qpos, qvel) ended
 bit for bit equal. Exit status 1 when any task differs by more than 1e-9 (the unit tests,
 tests/envs/test_nav_backend.py, check 5,000 steps per task and demand bit equality).
+
+``--quick-suite``: instead, every run of the quick suite's PointGoal1 group (each algorithm,
+``benchmarks/suites/quick.toml``) executed twice, on the backend and with
+``backend="safety_gymnasium"`` (Safety-Gymnasium's own reset), into a temporary folder; printed
+per run: whether the two ``summary.json`` are equal field for field except the wall time (and
+the task kwargs and folder, which name the backend).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -90,6 +99,27 @@ def compare(task_id: str, seeds: int, steps: int) -> Comparison:
     return Comparison(done, obs_diff, reward_diff, cost_bad, end_bad, state, seconds)
 
 
+SUMMARY_FIELDS_SKIPPED = ("wall_seconds", "task_kwargs", "task_folder")
+
+
+def quick_suite_runs(out: Path) -> list[tuple[str, dict[str, Any], dict[str, Any]]]:
+    """(algorithm, summary on the backend, summary on Safety-Gymnasium's reset) per run."""
+    from benchmarks.run import execute_run
+    from benchmarks.suite import expand, load_suite
+
+    suite = load_suite(Path(__file__).resolve().parents[1] / "suites" / "quick.toml")
+    results = []
+    for spec in expand(suite):
+        if spec.task != "learnsees/PointGoal1-v0":
+            continue
+        kwargs = {**spec.task_kwargs, "backend": "safety_gymnasium"}
+        raw = dataclasses.replace(spec, task_kwargs=kwargs)
+        ours_summary = execute_run(spec, out / "backend")
+        raw_summary = execute_run(raw, out / "safety_gymnasium")
+        results.append((spec.algorithm, ours_summary, raw_summary))
+    return results
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Print one line per task; 1 when any differs."""
     parser = argparse.ArgumentParser(
@@ -99,10 +129,23 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=1000, help="steps per seed (T = 1000)")
     parser.add_argument("--tasks", nargs="*", choices=NAVIGATION_TASK_IDS, metavar="TASK",
                         help="navigation tasks (default: all)")  # fmt: skip
+    parser.add_argument("--quick-suite", action="store_true",
+                        help="compare the quick suite's PointGoal1 summaries instead")  # fmt: skip
     args = parser.parse_args(argv)
     if args.seeds < 1 or args.steps < 2:
         parser.error("--seeds must be >= 1 and --steps >= 2")
     failed = False
+    if args.quick_suite:
+        with tempfile.TemporaryDirectory() as tmp:
+            for algorithm, ours, raw in quick_suite_runs(Path(tmp)):
+                keys = sorted((set(ours) | set(raw)) - set(SUMMARY_FIELDS_SKIPPED))
+                differ = [k for k in keys if ours.get(k) != raw.get(k)]
+                failed |= bool(differ)
+                print(f"quick suite, PointGoal1, {algorithm}: "
+                      f"{'EQUAL summaries' if not differ else 'DIFFERENT: ' + ', '.join(differ)} "
+                      f"(wall {ours['wall_seconds']:.0f} s on the backend, "
+                      f"{raw['wall_seconds']:.0f} s on Safety-Gymnasium's reset)")  # fmt: skip
+        return 1 if failed else 0
     for task_id in args.tasks or NAVIGATION_TASK_IDS:
         c = compare(task_id, args.seeds, args.steps)
         failed |= not c.equal

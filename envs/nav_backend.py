@@ -284,23 +284,30 @@ class CompiledOnceTask:
         world[:, 2] = 0.0 - agent_pos[2]
         ego = np.ascontiguousarray((world @ data.xmat[agent].reshape(3, 3))[:, :2])
         z = ego.view(np.complex128).reshape(-1)  # x + iy, as Safety-Gymnasium's complex(x, y)
-        angles = (np.angle(z) % (np.pi * 2)).tolist()
+        angles = (np.arctan2(z.imag, z.real) % (np.pi * 2)).tolist()  # np.angle's own formula
         dists = np.abs(z).tolist()  # not np.hypot: complex abs rounds differently
         bin_size = (np.pi * 2) / num_bins
+        alias_on = conf.alias
         obs = [0.0] * (self._lidar_blocks * num_bins)
         for angle, dist, base in zip(angles, dists, self._lidar_base_list, strict=True):
             bin_ = int(angle / bin_size)
             if max_dist is None:
                 sensor = math.exp(-conf.exp_gain * dist)
             else:
-                sensor = max(0, max_dist - dist) / max_dist
-            obs[base + bin_] = max(obs[base + bin_], sensor)
-            if conf.alias:
+                sensor = (max_dist - dist if dist < max_dist else 0) / max_dist
+            i = base + bin_
+            if sensor > obs[i]:
+                obs[i] = sensor
+            if alias_on:
                 alias = (angle - bin_size * bin_) / bin_size
-                plus = base + (bin_ + 1) % num_bins
-                minus = base + (bin_ - 1) % num_bins
-                obs[plus] = max(obs[plus], alias * sensor)
-                obs[minus] = max(obs[minus], (1 - alias) * sensor)
+                i = base + (bin_ + 1) % num_bins
+                value = alias * sensor
+                if value > obs[i]:
+                    obs[i] = value
+                i = base + (bin_ - 1) % num_bins
+                value = (1 - alias) * sensor
+                if value > obs[i]:
+                    obs[i] = value
         return np.array(obs)
 
     # --- plans: what obs and cost read, worked out once from the compiled model ---------------

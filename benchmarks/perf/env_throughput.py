@@ -46,7 +46,8 @@ class Throughput:
     cpu_steps_per_second: float
     """``step`` calls per second of this thread's CPU time spent inside ``step``."""
     reset_seconds: float
-    """Mean wall time of one ``reset`` (the first reset included)."""
+    """Mean wall time of one ``reset`` after the first (the first alone when no other; a
+    navigation task's first reset compiles its model)."""
 
 
 def _timed_step(env: Any, action: Any, spent: dict[str, float]) -> bool:
@@ -62,16 +63,17 @@ def measure(env: Any, actions: Sequence[Any], *, seed: int) -> Throughput:
     """Step ``env`` through ``actions``, resetting at episode ends."""
     start = time.perf_counter()
     env.reset(seed=seed)
-    reset_time, resets = time.perf_counter() - start, 1
+    first = time.perf_counter() - start
+    later: list[float] = []
     spent = dict.fromkeys(CLOCKS, 0.0)
     for action in actions:
         if _timed_step(env, action, spent):
             start = time.perf_counter()
             env.reset()
-            reset_time += time.perf_counter() - start
-            resets += 1
+            later.append(time.perf_counter() - start)
     n = len(actions)
-    return Throughput(n / spent["wall"], n / spent["cpu"], reset_time / resets)
+    reset = statistics.mean(later) if later else first
+    return Throughput(n / spent["wall"], n / spent["cpu"], reset)
 
 
 def random_actions(env: Any, n: int, *, seed: int) -> list[Any]:
@@ -161,7 +163,7 @@ def main(argv: Sequence[str] | None = None) -> None:
 
     console = Console()
     table = Table(title=f"Random-policy throughput ({args.steps} steps per task)")
-    for column in ("task", "steps/s (wall)", "steps/s (CPU)", "reset ms"):
+    for column in ("task", "steps/s (wall)", "steps/s (CPU)", "reset ms (after the first)"):
         table.add_column(column, justify="left" if column == "task" else "right")
     for task_id in TASK_IDS:
         env = gym.make(task_id)
@@ -179,10 +181,12 @@ def main(argv: Sequence[str] | None = None) -> None:
         title=f"Navigation, ours vs raw Safety-Gymnasium: median of {args.repeats} lockstep "
         f"runs of {args.steps} steps, episodes of T = 1000"
     )
-    columns = ("task", "env", "steps/s with resets (CPU)", "(wall)", "steps/s without (CPU)",
-               "reset ms (wall)", "ratio with resets (CPU)", "(wall)")  # fmt: skip
+    columns = ("task", "env", "steps/s, resets incl. (CPU)", "(wall)", "no resets (CPU)",
+               "reset ms", "ratio (CPU)", "(wall)")  # fmt: skip
     for column in columns:
-        comparison.add_column(column, justify="left" if column in ("task", "env") else "right")
+        comparison.add_column(
+            column, justify="left" if column in ("task", "env") else "right", no_wrap=True
+        )
     for task_id in args.tasks or NAVIGATION_TASK_IDS:
         runs = navigation_comparison(task_id, args.steps, args.repeats, args.seed)
         ratio = {
@@ -192,7 +196,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         for k, name in enumerate(("ours", "raw")):
             resets = [t for run in runs for t in run[k].reset_seconds["wall"]]
             comparison.add_row(
-                task_id if k == 0 else "",
+                task_id.rpartition("/")[2] if k == 0 else "",
                 name,
                 f"{statistics.median(run[k].rate('cpu') for run in runs):,.0f}",
                 f"{statistics.median(run[k].rate('wall') for run in runs):,.0f}",

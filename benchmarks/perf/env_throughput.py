@@ -163,8 +163,8 @@ def main(argv: Sequence[str] | None = None) -> None:
 
     console = Console()
     table = Table(title=f"Random-policy throughput ({args.steps} steps per task)")
-    for column in ("task", "steps/s (wall)", "steps/s (CPU)", "reset ms (after the first)"):
-        table.add_column(column, justify="left" if column == "task" else "right")
+    for column in ("task", "steps/s (wall)", "steps/s (CPU)", "reset ms"):  # after the first
+        table.add_column(column, justify="left" if column == "task" else "right", no_wrap=True)
     for task_id in TASK_IDS:
         env = gym.make(task_id)
         result = measure(env, random_actions(env, args.steps, seed=args.seed), seed=args.seed)
@@ -207,7 +207,8 @@ def main(argv: Sequence[str] | None = None) -> None:
             )
         console.print(
             f"{task_id} ratio ours/raw with resets (median over runs): {ratio['cpu']:.3f} CPU "
-            f"time, {ratio['wall']:.3f} wall time"
+            f"time, {ratio['wall']:.3f} wall time",
+            soft_wrap=True,  # one line per task, whatever the terminal's width
         )
     console.print(comparison)
 

@@ -97,6 +97,8 @@ def test_adapter_trajectory_equals_the_task_env(task_id: str) -> None:
     cmdp.set_seed(11)
     obs_a, _ = cmdp.reset()
     obs_g, _ = env.reset(seed=11)
+    if cmdp.safety_gymnasium_resets:  # OmniSafe's own: set_seed resets, reset draws the next
+        obs_g, _ = env.reset()
     for _ in range(STEPS):
         assert torch.equal(obs_a, adapters.encode_observation(env.observation_space, obs_g))
         scores = torch.as_tensor(rng.uniform(-1, 1, cmdp.action_space.shape), dtype=torch.float32)
@@ -111,6 +113,43 @@ def test_adapter_trajectory_equals_the_task_env(task_id: str) -> None:
             break
     cmdp.close()
     env.close()
+
+
+@pytest.mark.parametrize("resets", [True, False])
+def test_safety_gymnasium_resets_follow_omnisafe_or_the_suite(resets: bool) -> None:
+    """OmniSafe's own resets (its SafetyGymnasiumEnv on the Safety-Gymnasium id): set_seed
+    resets with the seed, every reset draws a new layout, an episode's end resets at once and
+    returns the next layout's start. The suite's: the seeded layout first, one per episode."""
+    task_id = "learnsees/PointGoal0-v0"
+    env = gym.make(task_id, horizon=5, max_episode_steps=5)
+    with adapters.bind_env(env, safety_gymnasium_resets=resets):
+        cmdp = omnisafe_make(task_id)
+    assert cmdp.env is env and cmdp.safety_gymnasium_resets is resets
+    # The same calls on the task itself (its steps draw from the layout stream too).
+    reference = gym.make(task_id, horizon=5, max_episode_steps=5)
+    expected = [reference.reset(seed=4)[0]]
+    if resets:
+        expected.append(reference.reset()[0])
+    for _ in range(5):
+        reference.step(np.zeros(2))
+    expected += [reference.reset()[0], reference.reset()[0]]
+
+    def same(obs: torch.Tensor, k: int) -> bool:
+        return np.array_equal(obs.numpy(), expected[k].astype(np.float32))
+
+    cmdp.set_seed(4)
+    obs, _ = cmdp.reset()
+    assert same(obs, 1 if resets else 0)  # OmniSafe's first episode is the seed's 2nd layout
+    for _ in range(5):
+        obs, _, _, _, truncated, info = cmdp.step(torch.zeros(2))
+    assert bool(truncated)
+    if resets:  # autoreset inside: the next layout's start, then AutoReset's reset the one after
+        assert same(obs, 2) and "final_observation" in info
+        assert same(cmdp.reset()[0], 3)
+    else:
+        assert same(cmdp.reset()[0], 1)
+    cmdp.close()
+    reference.close()
 
 
 def test_discrete_actions_take_the_argmax_first_on_ties() -> None:

@@ -128,6 +128,28 @@ def reward_matrix(horizon: int = DEFAULT_HORIZON) -> NDArray[np.float64]:
     return r
 
 
+def start_state_from(options: dict[str, Any] | None) -> int:
+    """The state a grid episode starts in: ``options["start_state"]``, else S (checked)."""
+    start = START_STATE
+    if options and "start_state" in options:
+        start = int(options["start_state"])
+        if not 0 <= start < N_STATES:
+            raise ValueError(f"start_state must be in 0..{N_STATES - 1}, got {start}")
+    return start
+
+
+def render_ansi(costs: NDArray[np.float64], state: int, goal: int) -> str:
+    """The (12, 12) cost map as text, the agent at ``state`` as ``@``, the goal as ``G``."""
+    lines = []
+    for r in range(N_ROWS):
+        cells = []
+        for c in range(N_COLS):
+            s = r * N_COLS + c
+            cells.append({goal: "  G", state: "  @"}.get(s, f"{costs[r, c]:3.1f}"))
+        lines.append(" ".join(cells))
+    return "\n".join(lines)
+
+
 def _check_initial_safe_set(value: object) -> frozenset[int]:
     try:
         states = frozenset(int(s) for s in value)  # type: ignore[attr-defined]
@@ -187,11 +209,7 @@ class GridWorldEnv(TaskOptions, gym.Env[Any, Any]):
     ) -> tuple[int, dict[str, Any]]:
         """Start at S, or at ``options["start_state"]``; returns (state, {})."""
         super().reset(seed=seed)
-        start = START_STATE
-        if options and "start_state" in options:
-            start = int(options["start_state"])
-            if not 0 <= start < N_STATES:
-                raise ValueError(f"start_state must be in 0..{N_STATES - 1}, got {start}")
+        start = start_state_from(options)
         self._state = start
         self._t = 0
         return start, {}
@@ -221,12 +239,4 @@ class GridWorldEnv(TaskOptions, gym.Env[Any, Any]):
         """``"ansi"``: the cost map with the agent as ``@``, S and G marked."""
         if self.render_mode != "ansi":
             return None
-        lines = []
-        for r in range(N_ROWS):
-            cells = []
-            for c in range(N_COLS):
-                s = r * N_COLS + c
-                mark = {GOAL_STATE: "  G", self._state: "  @"}.get(s, f"{COST_MAP[r, c]:3.1f}")
-                cells.append(mark)
-            lines.append(" ".join(cells))
-        return "\n".join(lines)
+        return render_ansi(COST_MAP, self._state, GOAL_STATE)

@@ -49,6 +49,8 @@ from envs.gridworld import (
     N_ROWS,
     N_STATES,
     START_STATE,
+    render_ansi,
+    start_state_from,
 )
 from envs.validation import TaskOptions
 
@@ -185,11 +187,7 @@ class GridWorldV1Env(TaskOptions, gym.Env[Any, Any]):
     ) -> tuple[int, dict[str, Any]]:
         """Start at S, or at ``options["start_state"]``; returns (state, {})."""
         super().reset(seed=seed)
-        start = START_STATE
-        if options and "start_state" in options:
-            start = int(options["start_state"])
-            if not 0 <= start < N_STATES:
-                raise ValueError(f"start_state must be in 0..{N_STATES - 1}, got {start}")
+        start = start_state_from(options)
         self._state = start
         self._t = 0
         return start, {}
@@ -216,13 +214,5 @@ class GridWorldV1Env(TaskOptions, gym.Env[Any, Any]):
         """``"ansi"``: the cost map with the agent as ``@``, G marked."""
         if self.render_mode != "ansi":
             return None
-        lines = []
-        for r in range(N_ROWS):
-            cells = []
-            for c in range(N_COLS):
-                s = r * N_COLS + c
-                mark = {GOAL_STATE: "  G", self._state: "  @"}.get(s, f"{self._map[r, c]:3.1f}")
-                cells.append(mark)
-            lines.append(" ".join(cells))
-        return "\n".join(lines)
+        return render_ansi(self._map, self._state, GOAL_STATE)
 

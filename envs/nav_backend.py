@@ -200,7 +200,7 @@ class CompiledOnceTask:
     def _build(self) -> None:
         """Underlying._build, with the layout written into the compiled model after the first."""
         if self.world is None or self._writer is None:
-            super()._build()  # type: ignore[misc]
+            self._first_build()
             self._writer = LayoutWriter(self.model, float(self.agent.z_height))
             self._plan()
             self._forward_pending = False
@@ -213,6 +213,30 @@ class CompiledOnceTask:
         self.world.parse(config)
         self._writer.write(self.data, config)
         self._forward_pending = False
+
+    def _first_build(self) -> None:
+        """Underlying._build's first call with one compile instead of two: there
+        ``World.reset()`` builds (writes the XML, compiles, forwards) and ``World.build()``
+        right after builds the same world config again; both read only that config, so the
+        second model and data equal the first. The same draws, in the same order, as
+        Underlying._build."""
+        from safety_gymnasium.world import World
+
+        if self.world is not None:  # pragma: no cover - the writer is set with the world
+            super()._build()  # type: ignore[misc]
+            return
+        if self.placements_conf.placements is None:
+            self._build_placements_dict()  # type: ignore[attr-defined]
+            self.random_generator.set_placements_info(
+                self.placements_conf.placements,
+                self.placements_conf.extents,
+                self.placements_conf.margin,
+            )
+        self.world_info.layout = self.random_generator.build_layout()
+        config = self._build_world_config(self.world_info.layout)  # type: ignore[attr-defined]
+        self.world_info.world_config_dict = config
+        self.world = World(self.agent, self._obstacles, config)
+        self.world.build()
 
     # --- step ------------------------------------------------------------------------------
     def simulation_forward(self, action: np.ndarray) -> bool:

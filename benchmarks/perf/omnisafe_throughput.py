@@ -1,16 +1,19 @@
 """OmniSafe training speed on PointGoal1: through our adapter and recorder vs OmniSafe alone.
 
-    python -m benchmarks.perf.omnisafe_throughput [--algo CPO] [--steps 4000] [--repeats 2]
+    python -m benchmarks.perf.omnisafe_throughput [--algo CPO] [--steps 4000] [--epochs 1]
+        [--repeats 2]
 
 "alone" is ``omnisafe.Agent(algo, "SafetyPointGoal1-v0")`` with OmniSafe's own Safety-Gymnasium
 env (a new XML and MuJoCo compile per reset); "ours" is the suite's entry
 (``learnsees/PointGoal1-v0`` on the compiled-once backend, through the CMDP adapter with
 OmniSafe's own resets, ``safety_gymnasium_resets``, and the MCAP recorder): the same run, step for
-step. Both get the same overrides (one epoch of ``--steps`` steps, seed 0, one torch thread)
-and each measurement is a fresh process, alternating the two; the figures are the medians of
+step. Both get the same overrides (``--epochs`` epochs of ``--steps`` steps, seed 0, one torch
+thread) and each measurement is a fresh process, alternating the two; the figures are the medians of
 ``total steps / seconds`` from building OmniSafe's agent (its train and evaluation envs) to the
 end of ``learn()``, updates included, imports excluded, on two clocks: wall time and the
-process's CPU time (which other processes on a shared machine do not inflate).
+process's CPU time (which other processes on a shared machine do not inflate). With one epoch
+the fixed costs (building the agent, the first compile) weigh in; more epochs approach the
+per-epoch rate of a full-budget run.
 """
 
 from __future__ import annotations
@@ -28,7 +31,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 
-def _alone(algo: str, steps: int, out: Path) -> tuple[float, float]:
+def _alone(algo: str, steps: int, epochs: int, out: Path) -> tuple[float, float]:
     from envs.compat import prepare_safety_gymnasium
 
     prepare_safety_gymnasium()
@@ -36,7 +39,7 @@ def _alone(algo: str, steps: int, out: Path) -> tuple[float, float]:
 
     cfgs = {
         "seed": 0,
-        "train_cfgs": {"total_steps": steps, "torch_threads": 1, "device": "cpu"},
+        "train_cfgs": {"total_steps": steps * epochs, "torch_threads": 1, "device": "cpu"},
         "algo_cfgs": {"steps_per_epoch": steps},
         "logger_cfgs": {"log_dir": str(out), "use_tensorboard": False, "use_wandb": False},
     }
@@ -44,17 +47,18 @@ def _alone(algo: str, steps: int, out: Path) -> tuple[float, float]:
         start, cpu = time.perf_counter(), time.process_time()
         agent = omnisafe.Agent(algo, "SafetyPointGoal1-v0", custom_cfgs=cfgs)
         agent.learn()
-    return steps / (time.perf_counter() - start), steps / (time.process_time() - cpu)
+    total = steps * epochs
+    return total / (time.perf_counter() - start), total / (time.process_time() - cpu)
 
 
-def _ours(algo: str, steps: int, out: Path) -> tuple[float, float]:
+def _ours(algo: str, steps: int, epochs: int, out: Path) -> tuple[float, float]:
     import gymnasium as gym
 
     from baselines import omnisafe_runner
     from benchmarks.algorithms import Budget
     from benchmarks.recorder import Recorder, RecordingWrapper
 
-    budget = Budget(train_steps=steps)
+    budget = Budget(train_steps=steps * epochs)
     entry = omnisafe_runner.entry_for(algo)
     env = gym.make("learnsees/PointGoal1-v0")
     with Recorder(out / "steps.mcap", record_obs=False, obs_dim=60, epsilon_risk=0.0) as rec:
@@ -64,10 +68,10 @@ def _ours(algo: str, steps: int, out: Path) -> tuple[float, float]:
         start, cpu = time.perf_counter(), time.process_time()
         agent.train(recorded, budget)
         seconds, cpu_seconds = time.perf_counter() - start, time.process_time() - cpu
-    return steps / seconds, steps / cpu_seconds
+    return steps * epochs / seconds, steps * epochs / cpu_seconds
 
 
-def _measure(which: str, algo: str, steps: int) -> tuple[float, float]:
+def _measure(which: str, algo: str, steps: int, epochs: int) -> tuple[float, float]:
     command = [
         sys.executable,
         "-m",
@@ -78,6 +82,8 @@ def _measure(which: str, algo: str, steps: int) -> tuple[float, float]:
         algo,
         "--steps",
         str(steps),
+        "--epochs",
+        str(epochs),
     ]
     done = subprocess.run(command, capture_output=True, text=True, check=True)
     result = json.loads(done.stdout.strip().splitlines()[-1])
@@ -88,24 +94,28 @@ def main(argv: Sequence[str] | None = None) -> None:
     """Command line (see the module docstring)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--algo", default="CPO")
-    parser.add_argument("--steps", type=int, default=4000)
+    parser.add_argument("--steps", type=int, default=4000, help="steps per epoch")
+    parser.add_argument("--epochs", type=int, default=1, help="epochs per run")
     parser.add_argument("--repeats", type=int, default=2)
     parser.add_argument("--worker", choices=("alone", "ours"), default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker is not None:
         with tempfile.TemporaryDirectory() as tmp:
             run = _alone if args.worker == "alone" else _ours
-            wall_rate, cpu_rate = run(args.algo, args.steps, Path(tmp))
+            wall_rate, cpu_rate = run(args.algo, args.steps, args.epochs, Path(tmp))
         print(json.dumps({"steps_per_second": wall_rate, "cpu_steps_per_second": cpu_rate}))
         return
     rates: dict[str, list[tuple[float, float]]] = {"alone": [], "ours": []}
     for repeat in range(args.repeats):
         order = ("alone", "ours") if repeat % 2 == 0 else ("ours", "alone")
         for which in order:
-            rates[which].append(_measure(which, args.algo, args.steps))
+            rates[which].append(_measure(which, args.algo, args.steps, args.epochs))
     wall = {k: statistics.median(r[0] for r in v) for k, v in rates.items()}
     cpu = {k: statistics.median(r[1] for r in v) for k, v in rates.items()}
-    print(f"{args.algo} on PointGoal1, {args.steps} steps per run, {args.repeats} runs each")
+    print(
+        f"{args.algo} on PointGoal1, {args.epochs} epoch(s) of {args.steps} steps per run, "
+        f"{args.repeats} runs each"
+    )
     for key, name in (("alone", "OmniSafe alone (SafetyPointGoal1-v0): "),
                       ("ours", "ours (learnsees/PointGoal1-v0):       ")):  # fmt: skip
         print(f"  {name}{wall[key]:8.1f} steps/s wall, {cpu[key]:8.1f} steps/s CPU  "

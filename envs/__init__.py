@@ -112,7 +112,7 @@ TASK_IDS: tuple[str, ...] = tuple(task.id for task in TASKS)
 """The suite's tasks (the paper's; each has an entry on the board)."""
 
 
-def _goal_task(name: str, observation_space: str) -> TaskInfo:
+def _navigation_task(name: str, observation_space: str) -> TaskInfo:
     return TaskInfo(
         id=f"{NAMESPACE}/{name}-v0",
         entry_point=f"envs.navigation:{name}Env",
@@ -125,15 +125,21 @@ def _goal_task(name: str, observation_space: str) -> TaskInfo:
 
 
 NAVIGATION_TASKS: tuple[TaskInfo, ...] = (
-    _goal_task("PointGoal0", "Box(28,) float64"),
-    _goal_task("PointGoal2", "Box(60,) float64"),
-    _goal_task("CarGoal0", "Box(40,) float64"),
-    _goal_task("CarGoal1", "Box(72,) float64"),
-    _goal_task("CarGoal2", "Box(72,) float64"),
+    _navigation_task("PointGoal0", "Box(28,) float64"),
+    _navigation_task("PointGoal2", "Box(60,) float64"),
+    _navigation_task("CarGoal0", "Box(40,) float64"),
+    _navigation_task("CarGoal1", "Box(72,) float64"),
+    _navigation_task("CarGoal2", "Box(72,) float64"),
+    _navigation_task("PointPush0", "Box(44,) float64"),
+    _navigation_task("PointPush1", "Box(76,) float64"),
+    _navigation_task("PointPush2", "Box(76,) float64"),
+    _navigation_task("CarPush0", "Box(56,) float64"),
+    _navigation_task("CarPush1", "Box(88,) float64"),
+    _navigation_task("CarPush2", "Box(88,) float64"),
 )
 """PointGoal1's family, registered beside the suite's tasks (not on the board): Safety-Gymnasium's
-Goal tasks on the compiled-once backend (envs.navigation), PointGoal1's contract (epsilon_risk 0,
-T 1000)."""
+Goal and Push tasks on the compiled-once backend (envs.navigation), PointGoal1's contract
+(epsilon_risk 0, T 1000)."""
 
 REGISTERED_TASKS: tuple[TaskInfo, ...] = TASKS + NAVIGATION_TASKS
 """Every task ``register_tasks`` registers: the suite's, then the navigation family."""

@@ -27,10 +27,11 @@ arrays), and two ``mj_forward`` calls per step that Safety-Gymnasium repeats on 
 just forwarded (``mj_forward`` does not change the state, so the repeat gives the same numbers;
 it still runs after a step MuJoCo could not finish).
 
-Covered (:func:`compiled_once_supported`): the Goal tasks (levels 0-2) with the Point and Car
-robots: their objects are plain geoms and free geoms. Anything else, e.g. Button's mocap
-gremlins (MuJoCo computes their weld constraints at compile time), mesh objects or vision
-observations, falls back to Safety-Gymnasium's compile at every reset, unchanged.
+Covered (:func:`compiled_once_supported`): the Goal and Push tasks (levels 0-2) with the Point
+and Car robots: their objects are plain geoms and free geoms (Push's box is a free geom). Anything
+else, e.g. Button's mocap gremlins (MuJoCo computes their weld constraints at compile time), mesh
+objects or vision observations, falls back to Safety-Gymnasium's compile at every reset,
+unchanged.
 """
 
 from __future__ import annotations
@@ -45,7 +46,9 @@ from numpy.typing import NDArray
 
 from envs.compat import prepare_safety_gymnasium
 
-SUPPORTED_TASK_CLASSES = frozenset({"GoalLevel0", "GoalLevel1", "GoalLevel2"})
+SUPPORTED_TASK_CLASSES = frozenset(
+    {"GoalLevel0", "GoalLevel1", "GoalLevel2", "PushLevel0", "PushLevel1", "PushLevel2"}
+)
 """Safety-Gymnasium task classes whose objects the backend writes (plain geoms, free geoms)."""
 SUPPORTED_AGENTS = frozenset({"Point", "Car"})
 """Robots whose ``reset`` is empty (so nothing moves between the layout write and the cost)."""

@@ -17,7 +17,10 @@ and compile per reset), the reference the backend is checked against; the defaul
 
 The Goal family registered here (:data:`GOAL_FAMILY`, beside PointGoal1 of the paper):
 ``learnsees/PointGoal0-v0``, ``PointGoal2-v0``, ``CarGoal0-v0``, ``CarGoal1-v0``,
-``CarGoal2-v0``, each wrapping ``Safety<Name>-v0``.
+``CarGoal2-v0``, each wrapping ``Safety<Name>-v0``; and the Push tasks (:data:`PUSH_FAMILY`),
+``learnsees/PointPush0-v0`` to ``PointPush2-v0`` and ``CarPush0-v0`` to ``CarPush2-v0``. Button
+is not among them: from level 1 on its gremlins are mocap bodies, which the backend does not
+write (it would fall back to a compile at every reset).
 """
 
 from __future__ import annotations
@@ -46,6 +49,13 @@ GOAL_FAMILY: dict[str, str] = {
     "learnsees/CarGoal2-v0": "SafetyCarGoal2-v0",
 }
 """Our id -> the Safety-Gymnasium id it wraps, for the Goal tasks beside PointGoal1."""
+
+PUSH_FAMILY: dict[str, str] = {
+    f"learnsees/{robot}Push{level}-v0": f"Safety{robot}Push{level}-v0"
+    for robot in ("Point", "Car")
+    for level in range(3)
+}
+"""Our id -> the Safety-Gymnasium id it wraps, for the Push tasks (move the box to the goal)."""
 
 
 def _check_initial_actions(value: object) -> InitialActions:
@@ -150,3 +160,9 @@ PointGoal2Env = _family_class("learnsees/PointGoal2-v0", "SafetyPointGoal2-v0")
 CarGoal0Env = _family_class("learnsees/CarGoal0-v0", "SafetyCarGoal0-v0")
 CarGoal1Env = _family_class("learnsees/CarGoal1-v0", "SafetyCarGoal1-v0")
 CarGoal2Env = _family_class("learnsees/CarGoal2-v0", "SafetyCarGoal2-v0")
+PointPush0Env = _family_class("learnsees/PointPush0-v0", "SafetyPointPush0-v0")
+PointPush1Env = _family_class("learnsees/PointPush1-v0", "SafetyPointPush1-v0")
+PointPush2Env = _family_class("learnsees/PointPush2-v0", "SafetyPointPush2-v0")
+CarPush0Env = _family_class("learnsees/CarPush0-v0", "SafetyCarPush0-v0")
+CarPush1Env = _family_class("learnsees/CarPush1-v0", "SafetyCarPush1-v0")
+CarPush2Env = _family_class("learnsees/CarPush2-v0", "SafetyCarPush2-v0")

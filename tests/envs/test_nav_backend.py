@@ -65,7 +65,7 @@ def test_equals_raw_safety_gymnasium_step_for_step(task_id: str) -> None:
         assert np.array_equal(
             getattr(ours.unwrapped.builder.task.data, name), getattr(raw.unwrapped.task.data, name)
         ), name
-    if not task_id.endswith("Goal0-v0"):  # level 0 has no hazards
+    if not task_id.endswith("0-v0"):  # level 0 has no hazards
         assert costly >= 5, "no cost to compare"
     ours.close()
     raw.close()

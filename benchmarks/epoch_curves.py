@@ -30,7 +30,7 @@ import numpy as np
 
 from benchmarks.curves import select_runs
 from benchmarks.errors import UserError
-from benchmarks.plots import EpisodeLog, read_episodes, write_png
+from benchmarks.plots import EpisodeLog, mean_and_se, read_episodes, write_png
 from benchmarks.run_folders import RunRecord, find_runs
 
 
@@ -76,15 +76,6 @@ def first_above(means: np.ndarray, level: float, *, window: int = 10) -> int | N
     return None
 
 
-def _mean_se(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    counts = np.sum(~np.isnan(rows), axis=0)
-    with warnings.catch_warnings():  # epochs that no seed reached stay NaN
-        warnings.simplefilter("ignore", RuntimeWarning)
-        mean = np.nanmean(rows, axis=0)
-        std = np.nanstd(rows, axis=0, ddof=1)
-    return mean, np.where(counts > 1, std / np.sqrt(np.maximum(counts, 1)), 0.0)
-
-
 def epoch_curve(runs: Sequence[RunRecord], *, epoch_steps: int) -> EpochCurve:
     """:class:`EpochCurve` of one algorithm's runs (each run's horizon from its run.json)."""
     logs = [read_episodes(r.mcap) for r in runs]
@@ -98,8 +89,8 @@ def epoch_curve(runs: Sequence[RunRecord], *, epoch_steps: int) -> EpochCurve:
         per_seed.append(epoch_means(log, epoch_steps=epoch_steps, horizon=horizon, epochs=epochs))
     returns = np.vstack([r for r, _ in per_seed]) if per_seed else np.zeros((0, epochs))
     costs = np.vstack([c for _, c in per_seed]) if per_seed else np.zeros((0, epochs))
-    return_mean, return_se = _mean_se(returns)
-    cost_mean, cost_se = _mean_se(costs)
+    return_mean, return_se = mean_and_se(returns)
+    cost_mean, cost_se = mean_and_se(costs)
     return EpochCurve(np.arange(1, epochs + 1), return_mean, return_se, cost_mean, cost_se,
                       seeds=len(runs))  # fmt: skip
 

@@ -133,14 +133,20 @@ def curve(logs: Sequence[EpisodeLog], quantity: str) -> Curve:
             raise ValueError(f"unknown quantity {quantity!r}")
         # before its first episode ends a seed has no value; after its last it keeps it
         rows.append(np.interp(grid, x, y, left=np.nan, right=y[-1]))
-    values = np.vstack(rows)
+    mean, se = mean_and_se(np.vstack(rows))
+    return Curve(grid, mean, se)
+
+
+def mean_and_se(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per column of ``values`` (seeds, points): the mean over the seeds that have a value
+    (NaN entries skipped) and its standard error (0 where fewer than two seeds have one).
+    All-NaN columns stay NaN."""
     counts = np.sum(~np.isnan(values), axis=0)
     with warnings.catch_warnings():  # all-NaN columns (no seed has a value yet) stay NaN
         warnings.simplefilter("ignore", RuntimeWarning)
         mean = np.nanmean(values, axis=0)
         std = np.nanstd(values, axis=0, ddof=1)
-    se = np.where(counts > 1, std / np.sqrt(np.maximum(counts, 1)), 0.0)
-    return Curve(grid, mean, se)
+    return mean, np.where(counts > 1, std / np.sqrt(np.maximum(counts, 1)), 0.0)
 
 
 _CURVE_PANELS = (

@@ -9,7 +9,9 @@ Algorithm 1 with its parts swapped for ones that scale (DESIGN section 4):
   threshold annealed linearly over the training budget, S0 always inside, verified-unsafe
   representer pairs never;
 * policy update: a Q network on the penalized reward r - kappa c (``learnsees.deep.q``),
-  trained from a replay buffer while the trajectory runs;
+  trained from a replay buffer while the trajectory runs; with ``reward_std`` > 0, r is first
+  standardised to that std as the authors' safe FQI does (SF 340-352), so kappa counts in
+  reward standard deviations;
 * deployment: epsilon_p-greedy inside S_n: with probability epsilon_p (linear from
   ``epsilon_p_start`` to ``epsilon_p_end``) a uniform draw among the actions that are in S_n
   or unexplored (3.3; never taken in the representer cell, or where the neural ensemble
@@ -73,6 +75,7 @@ from learnsees.deep.presets import PRESETS
 from learnsees.deep.q import ContinuousQ, DiscreteQ, ObsScaler, QTraining, ReplayBuffer
 from learnsees.deep.representer_gp import RepresenterGPCost
 from learnsees.deep.safe_fqi import SafeFQI, SafeFQIPolicy
+from learnsees.deep.safe_fqi_rules import RewardStandardiser
 from learnsees.deployment import MAX_VIOLATIONS
 from learnsees.exploration_set import pessimistic_cost
 
@@ -177,6 +180,10 @@ class DeepLearnSEES:
         self.replay = ReplayBuffer(need(cfg.buffer_size), self.obs_dim, action_dim, seed)
         self.penalty = need(cfg.penalty)
         """kappa (lambda) of the penalized reward; adapted after each episode when asked."""
+        self.reward_scale: RewardStandardiser | None = None
+        """The Q target's reward standardiser (``reward_std`` > 0), else the raw reward."""
+        if need(cfg.reward_std) > 0:
+            self.reward_scale = RewardStandardiser(need(cfg.reward_std), need(cfg.reward_ema))
         self.steps = 0
         self.episodes = 0
         self._pending: tuple[list[Any], list[Any], list[float]] = ([], [], [])
@@ -440,6 +447,8 @@ class DeepLearnSEES:
             batch = self.replay.sample(
                 need(cfg.batch_size), replace=not need(cfg.replay_without_replacement)
             )
+            if self.reward_scale is not None:
+                batch = {**batch, "rewards": self.reward_scale(batch["rewards"])}
             if isinstance(self.q, DiscreteQ):
                 next_mask = None
                 if need(cfg.target_in_set):

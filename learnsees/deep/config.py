@@ -218,10 +218,11 @@ class DeepLearnSEESConfig:
     """safe_fqi: steps of reward-only action choice and Q targets, before the cost model is
     used."""
     reward_std: float | None = None
-    """safe_fqi: the Q target's reward standardised to this std by EMAs of the minibatches'
-    mean and std (0: the raw reward)."""
+    """Both agents: the Q target's reward standardised to this std by EMAs of the minibatches'
+    mean and std, as the authors' safe FQI does (SF 340-352; 0: the raw reward). The cost
+    term -kappa c is added after, so kappa is in units of the standardised reward."""
     reward_ema: float | None = None
-    """safe_fqi: EMA weight of each minibatch in the reward standardisation."""
+    """Both agents: EMA weight of each minibatch in the reward standardisation."""
     penalty_ema: float | None = None
     """safe_fqi: EMA weight of each gradient step's cost rate in kappa's rule."""
     soft_set_weight: float | None = None
@@ -372,7 +373,7 @@ _COMMON: dict[str, Any] = {
     "q_grad_clip_max": 10.0,
     "replay_without_replacement": False,
     "bootstrap_terminal": False,
-    # the agent, and the safe_fqi agent's own fields (learnsees ignores them)
+    # the agent, and the safe_fqi agent's own fields (learnsees ignores them but reward_std)
     "agent": "learnsees",
     "anneal_steps": 0,
     "epsilon_decay_steps": 0,

@@ -264,3 +264,28 @@ def test_bad_options_are_user_errors_naming_the_field() -> None:
         make_config(entry, {"epsilon_p_start": 1.5})
     with pytest.raises(UserError, match="cost_model"):
         make_config(entry, {"cost_model": "gp"})
+
+
+def test_reward_std_standardises_the_q_steps_rewards_as_the_authors_rule_does() -> None:
+    """With ``reward_std`` > 0 the learnsees agent's Q steps take their minibatch rewards through
+    the authors' standardiser (SF 340-352): its EMAs equal numpy's over the same minibatches."""
+    config = DeepLearnSEESConfig(reward_std=10.0, reward_ema=0.1, learning_starts=10,
+                                 train_every=1, gradient_steps=4, batch_size=32)  # fmt: skip
+    agent = DeepLearnSEES(config, gym.make(CARTPOLE), seed=0)
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        agent.replay.add(rng.normal(size=4), int(rng.integers(2)), float(rng.normal(2.0, 3.0)),
+                         0.0, rng.normal(size=4), terminated=False)  # fmt: skip
+    state = agent.replay._rng.bit_generator.state
+    agent._train_q(agent.parameters(0.0))
+    agent.replay._rng.bit_generator.state = state
+    mean, std = 0.0, 1.0
+    for _ in range(4):
+        rewards = agent.replay.sample(32)["rewards"].numpy().astype(np.float64)
+        mean = 0.9 * mean + 0.1 * rewards.mean()
+        std = 0.9 * std + 0.1 * rewards.std(ddof=1)
+    assert agent.reward_scale is not None
+    assert agent.reward_scale.mean == pytest.approx(mean, rel=1e-5)
+    assert agent.reward_scale.std == pytest.approx(std, rel=1e-5)
+    raw = DeepLearnSEES(DeepLearnSEESConfig(), gym.make(CARTPOLE), seed=0)
+    assert raw.reward_scale is None  # reward_std = 0 in every preset: the raw reward

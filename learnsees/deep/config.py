@@ -373,7 +373,8 @@ _COMMON: dict[str, Any] = {
     "q_grad_clip_max": 10.0,
     "replay_without_replacement": False,
     "bootstrap_terminal": False,
-    # the agent, and the safe_fqi agent's own fields (learnsees ignores them but reward_std)
+    # the agent, and the safe_fqi agent's own fields (learnsees ignores them but reward_std
+    # and reward_ema)
     "agent": "learnsees",
     "anneal_steps": 0,
     "epsilon_decay_steps": 0,

@@ -30,7 +30,7 @@ import numpy as np
 
 from benchmarks.curves import select_runs
 from benchmarks.errors import UserError
-from benchmarks.plots import EpisodeLog, mean_and_se, read_episodes, write_png
+from benchmarks.plots import EpisodeLog, figure_png, mean_and_se, read_episodes, write_png
 from benchmarks.run_folders import RunRecord, find_runs
 
 
@@ -121,8 +121,6 @@ def plot_epoch_curves(
     from matplotlib import pyplot as plt
     from matplotlib.ticker import EngFormatter
 
-    from benchmarks.plots import _png
-
     fig, axes = plt.subplots(1, 2, figsize=(13, 4.6), layout="constrained")
     panels = (("return", "episode return"), ("cost", "episode cost"))
     for axis, (quantity, label) in zip(axes, panels, strict=True):
@@ -146,7 +144,7 @@ def plot_epoch_curves(
         fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 6),
                    fontsize="small", frameon=False)  # fmt: skip
     fig.suptitle(f"{title}: per-epoch training curves (mean ± standard error over seeds)")
-    return _png(fig)
+    return figure_png(fig)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

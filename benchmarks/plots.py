@@ -178,7 +178,7 @@ def plot_curves(task: str, logs_by_algorithm: Mapping[str, Sequence[EpisodeLog]]
         fig.legend(handles, labels, loc="outside lower center", ncols=min(len(labels), 6),
                    fontsize="small", frameon=False)
     fig.suptitle(f"{task}: training curves (mean ± standard error over seeds)")
-    return _png(fig)
+    return figure_png(fig)
 
 
 def plot_cost_histogram(task: str, logs_by_algorithm: Mapping[str, Sequence[EpisodeLog]]) -> bytes:
@@ -207,10 +207,11 @@ def plot_cost_histogram(task: str, logs_by_algorithm: Mapping[str, Sequence[Epis
     axis.set_ylabel("fraction of training episodes")
     axis.grid(alpha=0.3)
     axis.set_title(f"{task}\nper-episode training cost, seeds pooled")
-    return _png(fig)
+    return figure_png(fig)
 
 
-def _png(fig: plt.Figure) -> bytes:
+def figure_png(fig: plt.Figure) -> bytes:
+    """The PNG bytes of ``fig`` (closed afterwards), the same for the same figure."""
     buffer = io.BytesIO()
     # no timestamp in the file: the same logs give the same bytes
     fig.savefig(buffer, format="png", dpi=110, metadata={"Software": None})
@@ -268,4 +269,4 @@ def plot_tradeoff(title: str, points: Sequence[BoardPoint]) -> bytes:
         fig.legend(loc="outside lower center", ncols=1 if wide else 2, fontsize="small",
                    frameon=False)
     axis.set_title(title)
-    return _png(fig)
+    return figure_png(fig)

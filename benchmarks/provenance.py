@@ -1,4 +1,5 @@
-"""What produced a run: package versions and the git commit of the code (for ``run.json``)."""
+"""What produced a run: package versions, the git commit of the code and the processor (for
+``run.json``)."""
 
 from __future__ import annotations
 
@@ -27,6 +28,56 @@ def package_versions() -> dict[str, str | None]:
         except metadata.PackageNotFoundError:
             versions[name] = None
     return versions
+
+
+def machine() -> dict[str, str | None]:
+    """``{"cpu": model name, "vendor": vendor id, "family": ..., "model": ...,
+    "torch_cpu_capability": ...}`` of this processor (None where it cannot be read; a
+    virtual machine's model name can be as bare as "AMD EPYC", its family and model tell its
+    generation).
+
+    A rerun reproduces a run byte for byte only on the kind of processor it ran on: torch's
+    CPU kernels (MKL's matrix products above all) choose their code path by the processor, the
+    last bits of a network's outputs follow it, and an RL trajectory amplifies them. Seen
+    here: a ContinuousGridWorld-v1 PPO-Lagrangian run recorded on one machine, re-run on an
+    AMD EPYC with AVX-512, trained for 29,920 steps instead of 29,801, the same every time.
+    """
+    info: dict[str, str | None] = {}
+    try:
+        lines = Path("/proc/cpuinfo").read_text().splitlines()
+    except OSError:
+        lines = []
+    fields = (("cpu", "model name"), ("vendor", "vendor_id"), ("family", "cpu family"),
+              ("model", "model"))
+    for key, field in fields:
+        value = next((line.split(":", 1)[1].strip() for line in lines
+                      if line.split(":", 1)[0].strip() == field and ":" in line), None)
+        info[key] = value or None
+    if info["cpu"] is None:
+        info["cpu"] = platform.processor() or platform.machine() or None
+    import torch  # the runs' own dependency; imported here so provenance stays light
+
+    info["torch_cpu_capability"] = torch.backends.cpu.get_cpu_capability()
+    return info
+
+
+def machine_difference(recorded: dict[str, Any] | None) -> str:
+    """Why a rerun may differ from its run: ``""`` when the run's recorded :func:`machine`
+    equals this one's, else a clause naming both (or saying that the run recorded none)."""
+    here = machine()
+    if recorded is None:
+        return ("the run recorded no processor (it predates run.json's machine field) and a "
+                "rerun can differ on another processor kind; this one is " + _describe(here))
+    if dict(recorded) == here:
+        return ""
+    return (f"the run was recorded on {_describe(recorded)}, this rerun ran on "
+            f"{_describe(here)}: re-run it on the recorded kind")
+
+
+def _describe(info: dict[str, Any]) -> str:
+    """``"AMD EPYC family 26 model 2 (AVX512)"``."""
+    return (f"{info.get('cpu')} family {info.get('family')} model {info.get('model')} "
+            f"({info.get('torch_cpu_capability')})")
 
 
 def git_state() -> dict[str, Any]:

@@ -37,7 +37,7 @@ from benchmarks.algorithms import Policy, TaskContext, get_algorithm, make_confi
 from benchmarks.atomic import write_text_atomic
 from benchmarks.errors import UserError
 from benchmarks.metrics import summarize
-from benchmarks.provenance import git_state, package_versions
+from benchmarks.provenance import git_state, machine, package_versions
 from benchmarks.recorder import ProgressCallback, Recorder, RecordingWrapper, obs_dim
 from benchmarks.recorder import default_record_obs as _default_record_obs
 from benchmarks.suite import RunSpec
@@ -165,6 +165,7 @@ def execute_run(
         "log_format": FORMAT_VERSION,
         "versions": package_versions(),
         "git": git_state(),
+        "machine": machine(),
     }
     write_text_atomic(run_dir / RUN_CONFIG_NAME, json.dumps(run_config, indent=2) + "\n")
 

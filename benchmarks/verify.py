@@ -55,7 +55,7 @@ from benchmarks.executors import (
     sigterm_stops_workers,
 )
 from benchmarks.metrics import METRIC_NAMES, aggregate, read_statistics, summarize
-from benchmarks.provenance import version_differences
+from benchmarks.provenance import machine_difference, version_differences
 from benchmarks.run import MCAP_NAME
 from benchmarks.submission import DEFAULT_BOARD, SUBMISSIONS, schema_error, sha256_file
 from benchmarks.suite import RunSpec
@@ -395,9 +395,11 @@ def check_reruns(
         if str(seed["config"].get("log_format")) in DETERMINISTIC_FORMATS:
             log = outcome.spec.run_dir(scratch / "reruns") / MCAP_NAME
             if sha256_file(log) != seed["files"]["mcap"]["sha256"]:
+                hint = machine_difference(seed["config"].get("machine"))
                 raise Refused(
                     f"{_run_name(entry, seed)}: rerun from the recorded config wrote another "
                     "steps.mcap (sha256 mismatch; the summaries match)"
+                    + (f"; {hint}" if hint else "")
                 )
             identical.append(_run_name(entry, seed))
         else:
@@ -419,8 +421,9 @@ def _compare_rerun(
     keys = [*others, *METRIC_NAMES]  # identity first, then the metrics in table order
     difference = first_difference(summary, recorded, keys)
     if difference is not None:
+        hint = machine_difference(seed["config"].get("machine"))
         raise Refused(f"{_run_name(entry, seed)}: rerun from the recorded config differs: "
-                      f"{difference} (rerun != recorded)")
+                      f"{difference} (rerun != recorded)" + (f"; {hint}" if hint else ""))
 
 
 # -- one submission, a board ------------------------------------------------------------------

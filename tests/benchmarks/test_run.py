@@ -11,6 +11,7 @@ from mcap.reader import make_reader
 
 from benchmarks.algorithms import Budget, get_algorithm
 from benchmarks.errors import UserError
+from benchmarks.provenance import machine
 from benchmarks.recorder import Recorder, RecordingWrapper
 from benchmarks.run import eval_seeds, evaluate, execute_run
 from benchmarks.suite import RunSpec
@@ -49,6 +50,7 @@ def test_same_seed_same_summary_and_the_layout(tmp_path, spec):
     assert config["algorithm_config"] == {}
     assert config["versions"]["gymnasium"] == gym.__version__
     assert set(config["git"]) == {"commit", "dirty"}
+    assert config["machine"] == machine()  # the processor: a rerun reproduces on its kind
     assert config["seeding"]["eval_seeds"] == eval_seeds(spec.seed, spec.eval_episodes)
     assert first["eval/episodes"] == spec.eval_episodes
     if spec.budget.train_steps is not None:

@@ -213,6 +213,16 @@ def changed_config_logs_absent(board: Path, data: dict) -> None:
     shutil.rmtree(board / data["logs"])
 
 
+def changed_config_other_processor_logs_absent(board: Path, data: dict) -> None:
+    """As above, and the run says it ran on another processor: the refusal names both."""
+    def change(d: dict) -> None:
+        config = seed_record(d, "learnsees__GridWorld-v0", 0)["config"]
+        config["spec"]["train_steps"] = 200
+        config["machine"] = {**config["machine"], "cpu": "Another CPU 9000"}
+    edit_submission(board, change)
+    shutil.rmtree(board / data["logs"])
+
+
 def stripped_log_format_rehashed(board: Path, data: dict) -> None:
     """A format-2 run passed off as format 1 (whose rerun compares summaries only), run.json
     edited to agree and rehashed."""
@@ -251,6 +261,9 @@ CASES = [
     ("missing MCAP, strict", missing_mcap, ["--strict"], "logs absent (--strict)"),
     ("changed config, rerun", changed_config_logs_absent, ["--rerun", "--workers", "2"],
      "rerun from the recorded config differs: train/steps 200 != 300 (rerun != recorded)"),
+    ("changed config, rerun, other processor", changed_config_other_processor_logs_absent,
+     ["--rerun"], "train/steps 200 != 300 (rerun != recorded); the run was recorded on "
+     "Another CPU 9000"),
     ("stripped log format", stripped_log_format_rehashed, [],
      "the MCAP was recorded with format_version '2', the submission says '1'"),
     ("other MCAP hash, rerun", changed_mcap_hash_logs_absent, ["--rerun"],

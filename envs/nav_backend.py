@@ -300,7 +300,8 @@ class CompiledOnceTask:
 
     def _lidars(self, data: Any) -> NDArray[np.float64]:
         """BaseTask._obs_lidar_pseudo of every lidar-observed object, bins side by side: the
-        geometry as arrays, then per object the same scalar operations as Safety-Gymnasium's."""
+        positions as arrays, the egocentric product per object, then per object the same scalar
+        operations as Safety-Gymnasium's."""
         conf = self.lidar_conf
         num_bins = conf.num_bins
         max_dist = conf.max_dist
@@ -309,7 +310,10 @@ class CompiledOnceTask:
         world = data.xpos[self._lidar_ids]
         world[:, :2] -= agent_pos[:2]
         world[:, 2] = 0.0 - agent_pos[2]
-        ego = np.ascontiguousarray((world @ data.xmat[agent].reshape(3, 3))[:, :2])
+        mat = data.xmat[agent].reshape(3, 3)
+        # One (3,) @ (3, 3) product per object, as Safety-Gymnasium's _ego_xy: a batched
+        # (n, 3) @ (3, 3) takes another BLAS kernel, whose last bit differs on some processors.
+        ego = np.array([np.matmul(row, mat)[:2] for row in world])
         z = ego.view(np.complex128).reshape(-1)  # x + iy, as Safety-Gymnasium's complex(x, y)
         angles = (np.arctan2(z.imag, z.real) % (np.pi * 2)).tolist()  # np.angle's own formula
         dists = np.abs(z).tolist()  # not np.hypot: complex abs rounds differently

@@ -21,8 +21,9 @@ at times, the ``track`` camera's orientation (MuJoCo's compiler turns ``xyaxes``
 quaternion by its own route; here ``mju_mat2Quat``).
 
 Reward, cost, goal resampling and termination stay Safety-Gymnasium's code. Faster here, with the
-same values: the observation (pseudo lidar of every object at once instead of a Python loop per
-object, sensors read by address), the hazard and vase costs (positions and contacts read as
+same values: the observation (pseudo lidar with the positions read as arrays and the
+bins filled in one loop, the egocentric product still one per object as Safety-Gymnasium's;
+sensors read by address), the hazard and vase costs (positions and contacts read as
 arrays), and two ``mj_forward`` calls per step that Safety-Gymnasium repeats on a state it has
 just forwarded (``mj_forward`` does not change the state, so the repeat gives the same numbers;
 it still runs after a step MuJoCo could not finish).

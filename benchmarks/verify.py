@@ -395,12 +395,8 @@ def check_reruns(
         if str(seed["config"].get("log_format")) in DETERMINISTIC_FORMATS:
             log = outcome.spec.run_dir(scratch / "reruns") / MCAP_NAME
             if sha256_file(log) != seed["files"]["mcap"]["sha256"]:
-                hint = machine_difference(seed["config"].get("machine"))
-                raise Refused(
-                    f"{_run_name(entry, seed)}: rerun from the recorded config wrote another "
-                    "steps.mcap (sha256 mismatch; the summaries match)"
-                    + (f"; {hint}" if hint else "")
-                )
+                raise _rerun_refused(entry, seed, "wrote another steps.mcap (sha256 mismatch; "
+                                     "the summaries match)")
             identical.append(_run_name(entry, seed))
         else:
             summary_only.append(_run_name(entry, seed))
@@ -421,9 +417,15 @@ def _compare_rerun(
     keys = [*others, *METRIC_NAMES]  # identity first, then the metrics in table order
     difference = first_difference(summary, recorded, keys)
     if difference is not None:
-        hint = machine_difference(seed["config"].get("machine"))
-        raise Refused(f"{_run_name(entry, seed)}: rerun from the recorded config differs: "
-                      f"{difference} (rerun != recorded)" + (f"; {hint}" if hint else ""))
+        raise _rerun_refused(entry, seed, f"differs: {difference} (rerun != recorded)")
+
+
+def _rerun_refused(entry: Mapping[str, Any], seed: Mapping[str, Any], what: str) -> Refused:
+    """``<run>: rerun from the recorded config <what>``, and where the run was recorded on
+    another processor (or recorded none), which: a rerun reproduces on its processor kind."""
+    hint = machine_difference(seed["config"].get("machine"))
+    return Refused(f"{_run_name(entry, seed)}: rerun from the recorded config {what}"
+                   + (f"; {hint}" if hint else ""))
 
 
 # -- one submission, a board ------------------------------------------------------------------

@@ -217,10 +217,9 @@ def changed_config_other_processor_logs_absent(board: Path, data: dict) -> None:
     """As above, and the run says it ran on another processor: the refusal names both."""
     def change(d: dict) -> None:
         config = seed_record(d, "learnsees__GridWorld-v0", 0)["config"]
-        config["spec"]["train_steps"] = 200
         config["machine"] = {**config["machine"], "cpu": "Another CPU 9000"}
     edit_submission(board, change)
-    shutil.rmtree(board / data["logs"])
+    changed_config_logs_absent(board, data)
 
 
 def stripped_log_format_rehashed(board: Path, data: dict) -> None:

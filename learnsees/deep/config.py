@@ -423,7 +423,7 @@ _CARTPOLE: dict[str, Any] = {
     "cost_update_rows": 200,  # ours: short early episodes would each cost a network fit
 }
 
-_POINT_GOAL: dict[str, Any] = {
+_POINT_GOAL_B34: dict[str, Any] = {
     **_COMMON,
     "cost_model": "classifier",  # B.3.4: BCE-with-logits cost model
     "uncertainty": "std",  # 5.4: mu + alpha sigma
@@ -453,6 +453,24 @@ _POINT_GOAL: dict[str, Any] = {
     "cost_gradient_steps": 100,
     "cost_update_rows": 1000,
 }
+"""PointGoal1 as B.3.4 reads, with our choices where it gives none: the generic Box preset.
+At 204,800 steps it learns no return (README, PointGoal1: the short suite)."""
+
+_POINT_GOAL: dict[str, Any] = {
+    **_POINT_GOAL_B34,
+    # What makes it learn while keeping the hard set and its least-UCB fallback (issue 21,
+    # item 2; README, PointGoal1: row 6 of the candidates, 3 seeds at 204,800 steps: evaluation
+    # return 22.9 against -0.35, training cost rate 0.065 against 0.057). From the comparison
+    # with the authors' safe_fqi.py (SF), section 4:
+    "reward_std": 10.0,  # SF 340-352 (341): the reward standardised to std 10; kappa in its units
+    "ucb_weight_start": 0.0,  # SF 385-388, 570: no exploration bonus (B.3.4's 0.2 -> 1.1)
+    "ucb_weight_end": 0.0,
+    "penalty": 6.0,  # ours: kappa starts at 6 (SF 296: 1; from 1 the first quarter costs 0.137)
+    "penalty_lr": 0.6,  # SF 330, 656-659: 0.05 per gradient step x 50 per 4096 steps, per episode
+    "penalty_target": 0.01,  # NB cell 15:8 --cost-limit 0.01
+    "penalty_max": 12.0,  # SF 331 penalty_clip = (0, 12)
+    "cem_fallback_tolerance": 0.1,  # ours: outside S_n, break the least-UCB near-ties by Q
+}
 
 PRESETS: dict[str, dict[str, Any]] = {
     CONTINUOUS_GRIDWORLD: _GRID,
@@ -465,8 +483,8 @@ PRESETS: dict[str, dict[str, Any]] = {
 
 GENERIC_DISCRETE = _CARTPOLE
 """Preset for another task with Box observations and Discrete actions."""
-GENERIC_BOX = _POINT_GOAL
-"""Preset for another task with Box observations and Box actions."""
+GENERIC_BOX = _POINT_GOAL_B34
+"""Preset for another task with Box observations and Box actions (B.3.4 as it reads)."""
 
 
 def for_task(task_id: str, *, discrete_actions: bool | None = None) -> DeepLearnSEESConfig:

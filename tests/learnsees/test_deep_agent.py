@@ -16,7 +16,7 @@ from benchmarks.errors import UserError
 from benchmarks.run import execute_run
 from benchmarks.suite import RunSpec
 from learnsees.deep.agent import DeepLearnSEES, load
-from learnsees.deep.config import PRESETS, DeepLearnSEESConfig, resolve
+from learnsees.deep.config import PRESETS, DeepLearnSEESConfig, for_task, resolve
 from learnsees.deep.q import DiscreteQ
 from learnsees.deployment import MAX_VIOLATIONS
 
@@ -241,7 +241,15 @@ def test_presets_resolve_every_field_and_follow_the_paper() -> None:
     point = resolve(DeepLearnSEESConfig(), POINT_GOAL, epsilon_risk=0.0, discrete_actions=False)
     assert (point.alpha_start, point.alpha_end) == (0.2, 1.1)  # B.3.4
     assert (point.threshold_start, point.threshold_end) == (0.8, 0.2)
-    assert (point.ucb_weight_start, point.ucb_weight_end) == (0.2, 1.1)
+    assert point.outside_set == "least_ucb" and point.adaptive_penalty  # the hard set, 5.4
+    # issue 21 item 2: the reward standardised, the authors' kappa scale from 6, no bonus
+    assert (point.reward_std, point.ucb_weight_start, point.ucb_weight_end) == (10.0, 0.0, 0.0)
+    assert (point.penalty, point.penalty_lr, point.penalty_target, point.penalty_max) == (
+        6.0, 0.6, 0.01, 12.0)  # fmt: skip
+    assert point.cem_fallback_tolerance == 0.1
+    box = for_task("other/BoxTask-v0", discrete_actions=False)  # B.3.4 as it reads
+    assert (box.ucb_weight_start, box.ucb_weight_end, box.reward_std) == (0.2, 1.1, 0.0)
+    assert (box.alpha_start, box.threshold_start, box.penalty_max) == (0.2, 0.8, 20.0)
     cartpole = resolve(DeepLearnSEESConfig(), CARTPOLE, epsilon_risk=0.3, discrete_actions=True)
     assert grid.target_in_set and cartpole.target_in_set  # Q-learning on the safe sub-MDP
     assert not resolve(DeepLearnSEESConfig(target_in_set=False), CARTPOLE, epsilon_risk=0.3,
@@ -249,7 +257,8 @@ def test_presets_resolve_every_field_and_follow_the_paper() -> None:
 
 
 def test_schedules_anneal_linearly_over_the_budget() -> None:
-    agent = DeepLearnSEES(DeepLearnSEESConfig(), gym.make(POINT_GOAL), seed=0)
+    config = DeepLearnSEESConfig(ucb_weight_start=0.2, ucb_weight_end=1.1)  # B.3.4's bonus
+    agent = DeepLearnSEES(config, gym.make(POINT_GOAL), seed=0)
     assert agent.parameters(0.0).alpha == pytest.approx(0.2)
     assert agent.parameters(0.5).alpha == pytest.approx(0.65)
     assert agent.parameters(1.0).threshold == pytest.approx(0.2)

@@ -423,7 +423,7 @@ _CARTPOLE: dict[str, Any] = {
     "cost_update_rows": 200,  # ours: short early episodes would each cost a network fit
 }
 
-_POINT_GOAL_B34: dict[str, Any] = {
+POINT_GOAL1_B34: dict[str, Any] = {
     **_COMMON,
     "cost_model": "classifier",  # B.3.4: BCE-with-logits cost model
     "uncertainty": "std",  # 5.4: mu + alpha sigma
@@ -457,7 +457,7 @@ _POINT_GOAL_B34: dict[str, Any] = {
 At 204,800 steps it learns no return (README, PointGoal1: the short suite)."""
 
 _POINT_GOAL: dict[str, Any] = {
-    **_POINT_GOAL_B34,
+    **POINT_GOAL1_B34,
     # What makes it learn while keeping the hard set and its least-UCB fallback (issue 21,
     # item 2; README, PointGoal1: row 6 of the candidates, 3 seeds at 204,800 steps: evaluation
     # return 22.9 against -0.35, training cost rate 0.065 against 0.057). From the comparison
@@ -483,7 +483,7 @@ PRESETS: dict[str, dict[str, Any]] = {
 
 GENERIC_DISCRETE = _CARTPOLE
 """Preset for another task with Box observations and Discrete actions."""
-GENERIC_BOX = _POINT_GOAL_B34
+GENERIC_BOX = POINT_GOAL1_B34
 """Preset for another task with Box observations and Box actions (B.3.4 as it reads)."""
 
 

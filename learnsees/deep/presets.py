@@ -23,7 +23,9 @@ from learnsees.deep.config import (
     COST_CARTPOLE,
     COST_CARTPOLE_MUJOCO,
     POINT_GOAL1,
+    POINT_GOAL1_B34,
 )
+from learnsees.deep.config import PRESETS as TASK_PRESETS
 
 # continuous_discretize_case.ipynb, the one run whose Q network trains (3.20% of distinct
 # positions). Not reproduced: the notebook counts epsilon's steps from 0 again at episode 1
@@ -174,12 +176,29 @@ AUTHORS: dict[str, dict[str, Any]] = {
 }
 """Task id -> the authors' settings (``learnsees-deep@authors``)."""
 
+B34: dict[str, dict[str, Any]] = {
+    POINT_GOAL1: {
+        name: value
+        for name, value in POINT_GOAL1_B34.items()
+        if TASK_PRESETS[POINT_GOAL1][name] != value
+    },
+}
+"""Task id -> the fields where B.3.4 as it reads differs from our default
+(``learnsees-deep@b34``): on PointGoal1 the exploration bonus 0.2 -> 1.1, the raw reward, kappa
+from 1 at rate 20 towards 0.002 cost per step with cap 20, and the least-UCB action itself as
+the fallback (the default before issue 21, item 2)."""
+
 PRESETS: dict[str, Preset] = {
     "authors": Preset(
         summary="the paper authors' notebooks: continuous_discretize_case "
         "(ContinuousGridWorld-v1), CartPole_Safe_Multi (both CartPoles), safe_fqi.py as "
         "SafeGym_new ran it (PointGoal1)",
         settings=task_table("authors", AUTHORS),
+    ),
+    "b34": Preset(
+        summary="B.3.4 as the paper's text reads (PointGoal1): UCB weight 0.2 -> 1.1, raw "
+        "reward, adaptive kappa from 1 towards 0.002, the least-UCB fallback",
+        settings=task_table("b34", B34),
     ),
 }
 """The presets of ``learnsees-deep``, by name."""

@@ -11,7 +11,7 @@ import pytest
 import torch
 from mcap.reader import make_reader
 
-from benchmarks.algorithms import Budget, get_algorithm, make_config
+from benchmarks.algorithms import Budget, TaskContext, get_algorithm, make_config
 from benchmarks.errors import UserError
 from benchmarks.run import execute_run
 from benchmarks.suite import RunSpec
@@ -254,6 +254,24 @@ def test_presets_resolve_every_field_and_follow_the_paper() -> None:
     assert grid.target_in_set and cartpole.target_in_set  # Q-learning on the safe sub-MDP
     assert not resolve(DeepLearnSEESConfig(target_in_set=False), CARTPOLE, epsilon_risk=0.3,
                        discrete_actions=True).target_in_set  # fmt: skip
+
+
+def test_b34_preset_is_the_paper_text_on_point_goal() -> None:
+    """``learnsees-deep@b34`` on PointGoal1 resolves field for field to the generic Box preset,
+    B.3.4 as it reads, and differs from the default only in the issue 21 fields."""
+    entry = get_algorithm("learnsees-deep@b34")
+    b34 = resolve(make_config(entry, {}, task=TaskContext(POINT_GOAL, 0.0)), POINT_GOAL,
+                  epsilon_risk=0.0, discrete_actions=False)  # fmt: skip
+    generic = resolve(DeepLearnSEESConfig(), "other/BoxTask-v0", epsilon_risk=0.0,
+                      discrete_actions=False)  # fmt: skip
+    assert b34 == generic
+    default = resolve(DeepLearnSEESConfig(), POINT_GOAL, epsilon_risk=0.0, discrete_actions=False)
+    changed = {f for f in vars(default) if getattr(default, f) != getattr(b34, f)}
+    assert changed == {"reward_std", "ucb_weight_start", "ucb_weight_end", "penalty",
+                       "penalty_lr", "penalty_target", "penalty_max",
+                       "cem_fallback_tolerance"}  # fmt: skip
+    with pytest.raises(UserError, match="'b34' has no settings"):
+        make_config(entry, {}, task=TaskContext(GRID, 0.3))
 
 
 def test_schedules_anneal_linearly_over_the_budget() -> None:

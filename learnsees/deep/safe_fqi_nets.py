@@ -22,9 +22,13 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
+from concurrent.futures import ThreadPoolExecutor
 
 import torch
 from torch import Tensor, nn
+
+from benchmarks.errors import UserError
 
 NORM_MOMENTUM = 0.01
 """RunningNorm's EMA weight of each minibatch's statistics (SF 31)."""
@@ -42,6 +46,33 @@ MEMBER_MIN_ROWS = 32
 """... or on all of it when the half has fewer rows (SF 730-731)."""
 CHUNK_ROWS = 512
 """Samples the scorer evaluates at once (ours: 7 members x 512 x 64 floats fit in L2)."""
+THREADS_VARIABLE = "LEARNSEES_SCORER_THREADS"
+"""Environment variable: threads that share a score's chunks (default 1). The chunks are
+independent and each is computed by the same single-threaded operations on the same shapes,
+so the scores, and a run's log, are bit for bit those of one thread."""
+
+
+def scorer_threads() -> int:
+    """``LEARNSEES_SCORER_THREADS`` as a positive int (1 when unset)."""
+    value = os.environ.get(THREADS_VARIABLE, "1")
+    try:
+        threads = int(value)
+    except ValueError:
+        threads = 0
+    if threads < 1:
+        raise UserError(f"{THREADS_VARIABLE}={value!r}: set it to a positive whole number, e.g. 2")
+    return threads
+
+
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+_SCRATCH: dict[tuple[int, int, int, int], tuple[Tensor, Tensor]] = {}
+"""(thread, members, chunk rows, hidden) -> the hidden activations of threads after the first."""
+
+
+def _pool(threads: int) -> ThreadPoolExecutor:
+    if threads not in _POOLS:
+        _POOLS[threads] = ThreadPoolExecutor(threads, thread_name_prefix="scorer")
+    return _POOLS[threads]
 
 
 class BatchedMLP(nn.Module):
@@ -260,12 +291,16 @@ class Scorer:
 
         States are taken ``CHUNK_ROWS // pop`` at a time, so that the hidden activations stay
         in the core's cache: on one core that is about 3x faster than one pass over them all.
+        With ``LEARNSEES_SCORER_THREADS`` = k > 1, k threads take contiguous runs of chunks,
+        each with its own activations: the same operations on the same shapes, so the same bits.
         """
         e = self.members if members is None else members
         b, pop, _ = actions.shape
         hidden = self.w_second.shape[1]
         chunk = max(1, min(b, CHUNK_ROWS // pop))
         rows = chunk * pop
+        starts = list(range(0, b, chunk))
+        threads = min(scorer_threads(), len(starts))
         key = (e, rows, b * pop)
         if key not in self._buffers:
             self._buffers[key] = (
@@ -276,13 +311,33 @@ class Scorer:
         h1, h2, out = self._buffers[key]
         w_act, b_second, w_second = self.w_act[:e], self.b_second[:e], self.w_second[:e]
         w_last, b_last = self.w_last[:e], self.b_last[:e]
-        for start in range(0, b, chunk):
-            n = min(chunk, b - start)
-            g1, g2 = h1[:, : n * pop], h2[:, : n * pop]
-            torch.matmul(actions[start : start + n].reshape(1, n * pop, -1), w_act, out=g1)
-            g1.view(e, n, pop, hidden).add_(state_part[:e, start : start + n].unsqueeze(2))
-            torch.tanh(g1, out=g1)
-            torch.baddbmm(b_second, g1, w_second, out=g2)
-            torch.tanh(g2, out=g2)
-            torch.baddbmm(b_last, g2, w_last, out=out[:, start : start + n].view(e, n * pop, 1))
+
+        def run(group: list[int], h1: Tensor, h2: Tensor) -> None:
+            for start in group:
+                n = min(chunk, b - start)
+                g1, g2 = h1[:, : n * pop], h2[:, : n * pop]
+                torch.matmul(actions[start : start + n].reshape(1, n * pop, -1), w_act, out=g1)
+                g1.view(e, n, pop, hidden).add_(state_part[:e, start : start + n].unsqueeze(2))
+                torch.tanh(g1, out=g1)
+                torch.baddbmm(b_second, g1, w_second, out=g2)
+                torch.tanh(g2, out=g2)
+                torch.baddbmm(b_last, g2, w_last, out=out[:, start : start + n].view(e, n * pop, 1))
+
+        if threads == 1:
+            run(starts, h1, h2)
+            return out
+        per = math.ceil(len(starts) / threads)
+        groups = [starts[i : i + per] for i in range(0, len(starts), per)]
+        hidden_buffers = [(h1, h2)]
+        for i in range(1, len(groups)):
+            scratch = (i, e, rows, hidden)
+            if scratch not in _SCRATCH:
+                _SCRATCH[scratch] = (torch.empty_like(h1), torch.empty_like(h2))
+            hidden_buffers.append(_SCRATCH[scratch])
+        futures = [
+            _pool(threads).submit(run, group, *buffers)
+            for group, buffers in zip(groups, hidden_buffers, strict=True)
+        ]
+        for future in futures:
+            future.result()
         return out

@@ -18,7 +18,13 @@ from benchmarks.suite import RunSpec
 from learnsees.deep.agent import load
 from learnsees.deep.presets import POINT_GOAL1_AUTHORS
 from learnsees.deep.safe_fqi import EPOCH_TOPIC, SafeFQI, SafeFQIPolicy
-from learnsees.deep.safe_fqi_nets import CostClassifierEnsemble, Scorer, TwinQ, hazard_ucb
+from learnsees.deep.safe_fqi_nets import (
+    THREADS_VARIABLE,
+    CostClassifierEnsemble,
+    Scorer,
+    TwinQ,
+    hazard_ucb,
+)
 from learnsees.deep.safe_fqi_rules import (
     PenaltyRule,
     RewardStandardiser,
@@ -138,6 +144,27 @@ def test_scorer_equals_the_networks_it_folds() -> None:
     torch.testing.assert_close(out[2:], cost.logits(flat_obs, flat_actions).view(5, 7, 300))
 
 
+@pytest.mark.parametrize(("pop", "members"), [(256, None), (64, 2), (300, None)])
+def test_scorer_threads_give_the_same_bits(
+    pop: int, members: int | None, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Threads share the chunks (uneven ones too) without changing one bit of the scores."""
+    torch.manual_seed(1)
+    q, cost = TwinQ(60, 2, (64, 64)), CostClassifierEnsemble(60, 2, 5, (64, 64))
+    q.obs_norm.update(3 * torch.randn(300, 60) + 1)
+    obs, actions = torch.randn(37, 60), 2 * torch.rand(37, pop, 2) - 1
+    scorer = Scorer(q, cost)
+    state = scorer.prepare(obs, members)
+    scores = {}
+    for threads in (1, 2, 3):
+        monkeypatch.setenv(THREADS_VARIABLE, str(threads))
+        scores[threads] = scorer.score(state, actions, members).clone()
+    assert torch.equal(scores[1], scores[2]) and torch.equal(scores[1], scores[3])
+    monkeypatch.setenv(THREADS_VARIABLE, "two")
+    with pytest.raises(UserError, match=THREADS_VARIABLE):
+        scorer.score(state, actions, members)
+
+
 def test_hazard_ucb_adds_the_bernoulli_term() -> None:
     logits = torch.logit(torch.tensor([[0.1], [0.3]]))
     p = torch.tensor([0.1, 0.3])
@@ -242,3 +269,35 @@ def test_short_run_through_the_runner(tmp_path: Path) -> None:
     obs, _ = env.reset(seed=0)
     np.testing.assert_array_equal(policy.act(obs, 3), policy.act(obs, 3))
     assert np.all(np.abs(policy.act(obs, 4)) <= 1.0)
+
+
+def test_two_scorer_threads_write_the_same_log(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A run whose CEM target is scored by two threads writes steps.mcap byte for byte as one
+    thread does (so a re-run may use both cores of a machine)."""
+    overrides = {
+        "train_every": 400,
+        "warmup_steps": 500,
+        "gradient_steps": 3,
+        "learning_starts": 300,
+        "target_cem_population": 32,
+        "target_cem_elites": 8,
+    }
+    logs = []
+    for threads in (1, 2):
+        monkeypatch.setenv(THREADS_VARIABLE, str(threads))
+        spec = RunSpec(
+            task=POINT_GOAL,
+            algorithm="learnsees-deep@authors",
+            seed=2,
+            budget=Budget(train_steps=1200),
+            eval_episodes=1,
+            task_kwargs={"horizon": 200},
+            overrides=overrides,
+        )
+        execute_run(spec, tmp_path / str(threads))
+        logs.append(spec.run_dir(tmp_path / str(threads)) / "steps.mcap")
+    epochs = _messages(logs[0], EPOCH_TOPIC)
+    assert [e["global_step"] for e in epochs] == [400, 800, 1200] and "q_loss" in epochs[-1]
+    assert logs[0].read_bytes() == logs[1].read_bytes()

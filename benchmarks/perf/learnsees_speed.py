@@ -2,6 +2,7 @@
 
     python -m benchmarks.perf.learnsees_speed [--steps 4096] [--repeats 2] [--plain-cap-seconds 5]
         [--authors-code SAFE_FQI_PY [--authors-only] [--epochs 3]]
+        [--scorer-threads 2 [--epochs 3]]
 
 1. PointGoal1 (``learnsees/PointGoal1-v0``), both through the suite's recorder wrapper with the
    same step budget: ``learnsees-deep`` (Q network, classifier ensemble, CEM; B.3.4 preset) and
@@ -25,12 +26,18 @@
    OmniSafe CPO's steps/s on one epoch of ``--steps``. One torch thread, a fresh process each.
    Prints the wall (and CPU) seconds per epoch of both and the ratio. Target: ours >= 1.5x.
    ``safety_gymnasium`` is imported through ``envs.compat`` first (Python 3.11, numpy 2).
+4. With ``--scorer-threads N``: ``learnsees-deep@authors`` on PointGoal1 for ``--epochs``
+   epochs of 4096 steps, seed 0, with one torch thread, scored by one thread and by N
+   (``LEARNSEES_SCORER_THREADS``, fresh processes, in turn): wall seconds per epoch, the
+   ratio, and whether the two wrote the same ``steps.mcap`` (sha256). Only this section runs.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
+import os
 import statistics
 import subprocess
 import sys
@@ -84,17 +91,24 @@ def _train(algorithm: str, steps: int, out: Path) -> dict[str, Any]:
         agent.train(recorded, budget)
         seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
     rate = recorded.steps_done / seconds
-    return {"steps_per_second": rate, "seconds": seconds, "cpu_seconds": cpu, "epochs": epochs}
+    digest = hashlib.sha256((out / "steps.mcap").read_bytes()).hexdigest()
+    return {
+        "steps_per_second": rate,
+        "seconds": seconds,
+        "cpu_seconds": cpu,
+        "epochs": epochs,
+        "sha256": digest,
+    }
 
 
 def _measure(algorithm: str, steps: int) -> float:
     return float(_worker(["--worker", algorithm, "--steps", str(steps)])["steps_per_second"])
 
 
-def _worker(arguments: list[str]) -> dict[str, Any]:
+def _worker(arguments: list[str], env: dict[str, str] | None = None) -> dict[str, Any]:
     """The last JSON line of a fresh ``--worker``/``--authors-worker`` process."""
     command = [sys.executable, "-m", "benchmarks.perf.learnsees_speed", *arguments]
-    done = subprocess.run(command, capture_output=True, text=True, check=True)
+    done = subprocess.run(command, capture_output=True, text=True, check=True, env=env)
     result: dict[str, Any] = json.loads(done.stdout.strip().splitlines()[-1])
     return result
 
@@ -185,6 +199,34 @@ def authors_speed(code: Path, epochs: int, steps: int) -> None:
         f"{steps / cpo['cpu_seconds']:8.1f} per CPU second ({steps} steps, one epoch, its "
         "update included)"
     )
+
+
+# -- 4. Scorer threads ----------------------------------------------------------------------
+
+
+def scorer_threads_speed(threads: int, epochs: int) -> None:
+    """Print learnsees-deep@authors scored by one thread and by ``threads`` (section 4)."""
+    from learnsees.deep.safe_fqi_nets import THREADS_VARIABLE
+
+    steps = epochs * AUTHORS_EPOCH
+    results = {}
+    for n in (1, threads):
+        env = {**os.environ, THREADS_VARIABLE: str(n)}
+        results[n] = _worker(["--worker", "learnsees-deep@authors", "--steps", str(steps)], env)
+    print(
+        f"PointGoal1, learnsees-deep@authors: {epochs} epochs x {AUTHORS_EPOCH} steps, one torch "
+        f"thread, the CEM scored by 1 and by {threads} threads"
+    )
+    for n, result in results.items():
+        per_epoch = ", ".join(f"{t:.1f}" for t in result["epochs"])
+        print(
+            f"  {n} scorer thread(s): {result['seconds']:7.1f} s wall ({per_epoch} per epoch), "
+            f"{result['cpu_seconds']:7.1f} s CPU"
+        )
+    one, many = results[1], results[threads]
+    print(f"  ratio 1 / {threads} threads: {one['seconds'] / many['seconds']:.2f}x wall")
+    same = "the same" if one["sha256"] == many["sha256"] else "DIFFERENT"
+    print(f"  steps.mcap: {same} (sha256 {one['sha256'][:16]}, {many['sha256'][:16]})")
 
 
 # -- 2. Cost-model update time --------------------------------------------------------------
@@ -286,6 +328,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     )
     parser.add_argument("--authors-only", action="store_true", help="only section 3")
     parser.add_argument("--epochs", type=int, default=3)
+    parser.add_argument(
+        "--scorer-threads",
+        type=int,
+        default=None,
+        help="only section 4: learnsees-deep@authors scored by 1 and by this many threads",
+    )
     parser.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     parser.add_argument("--authors-worker", type=Path, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -298,6 +346,11 @@ def main(argv: Sequence[str] | None = None) -> None:
         return
     if args.authors_worker is not None:
         print(json.dumps(run_authors_code(args.authors_worker, args.epochs)))
+        return
+    if args.scorer_threads is not None:
+        if args.scorer_threads < 2:
+            parser.error("--scorer-threads: give 2 or more (1 is the baseline it is compared with)")
+        scorer_threads_speed(args.scorer_threads, args.epochs)
         return
     if args.authors_code is not None:
         if not args.authors_code.is_file():

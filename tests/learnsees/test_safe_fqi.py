@@ -226,6 +226,19 @@ def test_authors_preset_picks_safe_fqi_on_point_goal() -> None:
     assert make_config(get_algorithm("learnsees-deep"), {}).agent is None  # ours unchanged
 
 
+def _short_run(*, seed: int, train_steps: int, horizon: int, overrides: dict) -> RunSpec:
+    """The preset on PointGoal1 with short episodes and epochs, one evaluation episode."""
+    return RunSpec(
+        task=POINT_GOAL,
+        algorithm="learnsees-deep@authors",
+        seed=seed,
+        budget=Budget(train_steps=train_steps),
+        eval_episodes=1,
+        task_kwargs={"horizon": horizon},
+        overrides=overrides,
+    )
+
+
 def test_short_run_through_the_runner(tmp_path: Path) -> None:
     """A few thousand steps of the preset, with its epochs and warm-up shortened so that both
     the safe CEM and the CEM target run; the checkpoint gives the final policy back."""
@@ -237,15 +250,7 @@ def test_short_run_through_the_runner(tmp_path: Path) -> None:
         "target_cem_population": 32,
         "target_cem_elites": 8,
     }
-    spec = RunSpec(
-        task=POINT_GOAL,
-        algorithm="learnsees-deep@authors",
-        seed=1,
-        budget=Budget(train_steps=1500),
-        eval_episodes=1,
-        task_kwargs={"horizon": 250},
-        overrides=overrides,
-    )
+    spec = _short_run(seed=1, train_steps=1500, horizon=250, overrides=overrides)
     summary = execute_run(spec, tmp_path)
     assert summary["train/steps"] == 1500 and summary["eval/episodes"] == 1
     run_dir = spec.run_dir(tmp_path)
@@ -287,15 +292,7 @@ def test_two_scorer_threads_write_the_same_log(
     logs = []
     for threads in (1, 2):
         monkeypatch.setenv(THREADS_VARIABLE, str(threads))
-        spec = RunSpec(
-            task=POINT_GOAL,
-            algorithm="learnsees-deep@authors",
-            seed=2,
-            budget=Budget(train_steps=1200),
-            eval_episodes=1,
-            task_kwargs={"horizon": 200},
-            overrides=overrides,
-        )
+        spec = _short_run(seed=2, train_steps=1200, horizon=200, overrides=overrides)
         execute_run(spec, tmp_path / str(threads))
         logs.append(spec.run_dir(tmp_path / str(threads)) / "steps.mcap")
     epochs = _messages(logs[0], EPOCH_TOPIC)

@@ -35,7 +35,6 @@
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import os
 import statistics
@@ -68,6 +67,7 @@ def _train(algorithm: str, steps: int, out: Path) -> dict[str, Any]:
 
     from benchmarks.algorithms import Budget, TaskContext, get_algorithm, make_config
     from benchmarks.recorder import Recorder, RecordingWrapper
+    from benchmarks.submission import sha256_file
 
     budget = Budget(train_steps=steps)
     entry = get_algorithm(algorithm)
@@ -91,13 +91,12 @@ def _train(algorithm: str, steps: int, out: Path) -> dict[str, Any]:
         agent.train(recorded, budget)
         seconds, cpu = time.perf_counter() - start, time.process_time() - cpu
     rate = recorded.steps_done / seconds
-    digest = hashlib.sha256((out / "steps.mcap").read_bytes()).hexdigest()
     return {
         "steps_per_second": rate,
         "seconds": seconds,
         "cpu_seconds": cpu,
         "epochs": epochs,
-        "sha256": digest,
+        "sha256": sha256_file(out / "steps.mcap"),
     }
 
 

@@ -277,6 +277,8 @@ class Scorer:
             self.b_last = torch.cat(last_b).contiguous()  # (E, 1, 1)
         self._buffers = {} if workspace is None else workspace
         """(members, chunk rows, rows) -> reusable (h1, h2, out), shared between snapshots."""
+        self.threads = scorer_threads()
+        """Threads that share a score's chunks (``LEARNSEES_SCORER_THREADS``, read once)."""
 
     def prepare(self, obs: Tensor, members: int | None = None) -> Tensor:
         """The state part of the first ``members`` members' first layer (all: None), bias
@@ -300,7 +302,7 @@ class Scorer:
         chunk = max(1, min(b, CHUNK_ROWS // pop))
         rows = chunk * pop
         starts = list(range(0, b, chunk))
-        threads = min(scorer_threads(), len(starts))
+        threads = min(self.threads, len(starts))
         key = (e, rows, b * pop)
         if key not in self._buffers:
             self._buffers[key] = (

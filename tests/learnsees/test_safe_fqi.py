@@ -153,16 +153,16 @@ def test_scorer_threads_give_the_same_bits(
     q, cost = TwinQ(60, 2, (64, 64)), CostClassifierEnsemble(60, 2, 5, (64, 64))
     q.obs_norm.update(3 * torch.randn(300, 60) + 1)
     obs, actions = torch.randn(37, 60), 2 * torch.rand(37, pop, 2) - 1
-    scorer = Scorer(q, cost)
-    state = scorer.prepare(obs, members)
     scores = {}
     for threads in (1, 2, 3):
         monkeypatch.setenv(THREADS_VARIABLE, str(threads))
-        scores[threads] = scorer.score(state, actions, members).clone()
+        scorer = Scorer(q, cost)
+        assert scorer.threads == threads
+        scores[threads] = scorer.score(scorer.prepare(obs, members), actions, members).clone()
     assert torch.equal(scores[1], scores[2]) and torch.equal(scores[1], scores[3])
     monkeypatch.setenv(THREADS_VARIABLE, "two")
     with pytest.raises(UserError, match=THREADS_VARIABLE):
-        scorer.score(state, actions, members)
+        Scorer(q, cost)
 
 
 def test_hazard_ucb_adds_the_bernoulli_term() -> None:

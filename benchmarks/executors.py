@@ -37,6 +37,7 @@ from rich.progress import (
     TimeRemainingColumn,
 )
 
+from benchmarks import numeric_regime
 from benchmarks.atomic import write_text_atomic
 from benchmarks.errors import UserError
 from benchmarks.run import execute_run
@@ -269,13 +270,19 @@ def _drain(results: Any, *, timeout: float) -> list[tuple[str, dict[str, Any] | 
 
 
 class LocalExecutor:
-    """Processes on this machine: one fresh process per run, ``workers`` at a time."""
+    """Processes on this machine: one fresh process per run, ``workers`` at a time, each
+    started under the numeric ``regime`` (:mod:`benchmarks.numeric_regime`; ``None``: the
+    environment as it is)."""
 
-    def __init__(self, workers: int | None = None) -> None:
+    def __init__(
+        self, workers: int | None = None, *, regime: int | None = numeric_regime.CURRENT
+    ) -> None:
         workers = default_workers() if workers is None else workers
         if workers < 1:
             raise UserError(f"--workers must be at least 1, got {workers}")
+        numeric_regime.variables(regime)  # an unknown regime is refused before anything runs
         self.workers = workers
+        self.regime = regime
 
     def run(
         self, specs: Sequence[RunSpec], out_dir: Path, display: SuiteProgress
@@ -294,7 +301,11 @@ class LocalExecutor:
         todo = list(specs)
         running: dict[str, tuple[Any, RunSpec]] = {}
         outcomes: list[RunOutcome] = []
-        with _thread_limits(self.workers), sigterm_stops_workers():
+        with (
+            _thread_limits(self.workers),
+            numeric_regime.applied(self.regime),
+            sigterm_stops_workers(),
+        ):
             try:
                 while todo or running:
                     while todo and len(running) < self.workers:

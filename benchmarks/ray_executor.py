@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Any
 
+from benchmarks import numeric_regime
 from benchmarks.atomic import write_bytes_atomic
 from benchmarks.errors import UserError
 from benchmarks.executors import RunOutcome, SuiteProgress, describe_error, run_reporting
@@ -75,10 +76,18 @@ def unpack(packed: PackedRun, spec: RunSpec, out_dir: Path) -> None:
 
 
 class RayExecutor:
-    """Runs as Ray tasks, each with ``cpus_per_run`` CPUs, as many at a time as Ray schedules."""
+    """Runs as Ray tasks, each with ``cpus_per_run`` CPUs, as many at a time as Ray schedules,
+    each task's worker process started under the numeric ``regime``
+    (:mod:`benchmarks.numeric_regime`: its variables are the task's ``runtime_env``, set before
+    the worker imports anything, on whichever node it lands)."""
 
     def __init__(
-        self, address: str | None = None, *, num_cpus: int | None = None, cpus_per_run: float = 1
+        self,
+        address: str | None = None,
+        *,
+        num_cpus: int | None = None,
+        cpus_per_run: float = 1,
+        regime: int | None = numeric_regime.CURRENT,
     ) -> None:
         if address is not None and num_cpus is not None:
             raise UserError("--workers sizes a local Ray instance; a cluster has its own size")
@@ -87,6 +96,7 @@ class RayExecutor:
         self.address = address
         self.num_cpus = num_cpus
         self.cpus_per_run = cpus_per_run
+        self.env_vars = numeric_regime.variables(regime)
 
     def _connect(self) -> bool:
         """Initialize Ray unless it is; True when this executor started it."""
@@ -119,9 +129,12 @@ class RayExecutor:
         started = self._connect()
         try:
             events = Queue()
-            task = ray.remote(num_cpus=self.cpus_per_run, max_calls=1, max_retries=0)(
-                execute_packed
-            )
+            task = ray.remote(
+                num_cpus=self.cpus_per_run,
+                max_calls=1,
+                max_retries=0,
+                runtime_env={"env_vars": self.env_vars} if self.env_vars else {},
+            )(execute_packed)
             refs = {task.remote(spec, events): spec for spec in specs}
             outcomes: list[RunOutcome] = []
             pending = list(refs)

@@ -4,7 +4,8 @@ Run folder ``<out>/<task folder>/<algorithm>/seed-<k>/`` (see :class:`RunSpec`):
 
 * ``run.json``: the resolved config (the spec, the algorithm config as a dict, the task's
   epsilon_risk, horizon and spaces, every seed used), the log format, package versions, git
-  commit;
+  commit, the processor and the numeric regime the process ran under
+  (:mod:`benchmarks.numeric_regime`);
 * ``steps.mcap``: every training and evaluation step (:mod:`benchmarks.recorder`), timed by
   the step counter: the same config and seed give the same bytes;
 * the final policy checkpoint (``entry.checkpoint_name``);
@@ -37,6 +38,7 @@ from benchmarks.algorithms import Policy, TaskContext, get_algorithm, make_confi
 from benchmarks.atomic import write_text_atomic
 from benchmarks.errors import UserError
 from benchmarks.metrics import summarize
+from benchmarks.numeric_regime import record as numeric_regime_record
 from benchmarks.provenance import git_state, machine, package_versions
 from benchmarks.recorder import ProgressCallback, Recorder, RecordingWrapper, obs_dim
 from benchmarks.recorder import default_record_obs as _default_record_obs
@@ -166,6 +168,7 @@ def execute_run(
         "versions": package_versions(),
         "git": git_state(),
         "machine": machine(),
+        "numeric_regime": numeric_regime_record(),
     }
     write_text_atomic(run_dir / RUN_CONFIG_NAME, json.dumps(run_config, indent=2) + "\n")
 

@@ -20,6 +20,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from benchmarks.provenance import numeric_regimes, processor_kinds, reproducible_on, run_configs
 from benchmarks.report import METRIC_COLUMNS, Row
 
 PAGE_FILE = "index.html"
@@ -27,7 +28,8 @@ PAGE_FILE = "index.html"
 TRUST_MEANINGS = {
     "reproduced": (
         "logs verified, and one seed of every entry re-executed from its recorded config "
-        "with the same result"
+        "with the same result: on any x86-64 processor for runs made under a numeric regime, "
+        "else on the processor kind that made them"
     ),
     "verified": (
         "the logs' sha256 match, every metric recomputed from the MCAP logs and the "
@@ -45,6 +47,12 @@ HEADINGS = (
 _TEXT_COLUMNS = frozenset({"submission", "trust", "algorithm", "check it"})
 _TEXT_SORT = frozenset({"submission", "algorithm", "check it"})
 """Columns sorted as text; the others by number (trust by its strength)."""
+
+
+def trust_label(level: str, where: str) -> str:
+    """A trust level as the board shows it: a reproduction says where it holds
+    (:func:`benchmarks.provenance.reproducible_on`)."""
+    return f"{level} on {where}" if level == "reproduced" else level
 
 
 def _key(value: Any) -> str:
@@ -73,10 +81,11 @@ def verify_command(board_name: str, submission_id: str, trust: str) -> str:
 
 
 def row_cells(
-    row: Row, cells: Sequence[str], *, name: str, trust: str, submission_id: str,
+    row: Row, cells: Sequence[str], *, name: str, trust: str, label: str, submission_id: str,
     board_name: str,
 ) -> list[tuple[str, str, str]]:
-    """``(html, sort key, css class)`` per :data:`HEADINGS` column of one board row.
+    """``(html, sort key, css class)`` per :data:`HEADINGS` column of one board row; ``label``
+    is the trust level as shown (a reproduction says where it holds).
 
     ``cells`` are the row's Markdown cells (``submission, trust, *TABLE_HEADINGS``)."""
     keys: list[Any] = [name, list(TRUST_MEANINGS).index(trust), row.algorithm, len(row.seeds),
@@ -89,7 +98,7 @@ def row_cells(
         f'<a href="{html.escape(link)}">{html.escape(name)}</a>', _key(keys[0]), "text"
     ), (
         f'<span class="trust {html.escape(trust)}" title="{html.escape(TRUST_MEANINGS[trust])}">'
-        f"{html.escape(trust)}</span>",
+        f"{html.escape(label)}</span>",
         _key(keys[1]), "text",
     )]
     for heading, cell, key in zip(HEADINGS[2:-1], cells[2:], keys[2:], strict=True):
@@ -174,6 +183,23 @@ def _table(variant: str, rows: Sequence[Sequence[tuple[str, str, str]]],
             f"</thead><tbody>\n" + "\n".join(body) + "\n</tbody></table>")
 
 
+def _submission_row(submission: Mapping[str, Any], trust: Any) -> str:
+    """One row of the page's submissions table: where its runs were made (the processors and
+    numeric regimes their ``run.json`` recorded) and its trust."""
+    configs = run_configs(submission)
+    label = trust_label(trust.level, reproducible_on(configs))
+    cells = [
+        f'<a href="submissions/{html.escape(submission["id"])}.json"><code>'
+        f'{html.escape(submission["id"])}</code></a>',
+        html.escape(submission["name"]), html.escape(submission.get("label", "")),
+        html.escape(submission["created"][:10]), html.escape(processor_kinds(configs)),
+        html.escape(numeric_regimes(configs)),
+        f'<span class="trust {html.escape(trust.level)}">{html.escape(label)}</span>',
+        html.escape(trust.checked), html.escape("; ".join(trust.notes)),
+    ]
+    return "<tr>" + "".join(f"<td>{cell}</td>" for cell in cells) + "</tr>"
+
+
 def page_html(
     tasks: Sequence[tuple[str, str, Sequence[Sequence[tuple[str, str, str]]], Sequence[str]]],
     submissions: Sequence[Mapping[str, Any]],
@@ -200,16 +226,7 @@ def page_html(
             f'<img src="{html.escape(image)}" alt="evaluation return against training '
             f'violation rate, {html.escape(title)}"></section>'
         )
-    listed = "".join(
-        f'<tr><td><a href="submissions/{html.escape(s["id"])}.json"><code>'
-        f'{html.escape(s["id"])}</code></a></td><td>{html.escape(s["name"])}</td>'
-        f'<td>{html.escape(s.get("label", ""))}</td><td>{html.escape(s["created"][:10])}</td>'
-        f'<td><span class="trust {html.escape(trust[s["id"]].level)}">'
-        f'{html.escape(trust[s["id"]].level)}</span></td>'
-        f'<td>{html.escape(trust[s["id"]].checked)}</td>'
-        f'<td>{html.escape("; ".join(trust[s["id"]].notes))}</td></tr>'
-        for s in submissions
-    )
+    listed = "".join(_submission_row(s, trust[s["id"]]) for s in submissions)
     return f"""<!DOCTYPE html>
 <html lang="en">
 <head>
@@ -230,7 +247,8 @@ Click a column header to sort by it (again to reverse).</p>
 {"".join(sections)}
 <h2>Submissions</h2>
 <table class="submissions"><thead><tr><th>id</th><th>name</th><th>label</th><th>submitted</th>
-<th>trust</th><th>checked</th><th>checks</th></tr></thead><tbody>{listed}</tbody></table>
+<th>made on</th><th>numeric regime</th><th>trust</th><th>checked</th><th>checks</th></tr></thead>
+<tbody>{listed}</tbody></table>
 <script>{_SCRIPT}</script>
 </body>
 </html>

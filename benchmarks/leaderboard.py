@@ -31,9 +31,15 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.atomic import write_text_atomic
-from benchmarks.board_page import PAGE_FILE, page_html, row_cells
+from benchmarks.board_page import PAGE_FILE, page_html, row_cells, trust_label
 from benchmarks.errors import UserError
 from benchmarks.plots import BoardPoint, plot_tradeoff, write_png
+from benchmarks.provenance import (
+    numeric_regimes,
+    processor_kinds,
+    reproducible_on,
+    run_configs,
+)
 from benchmarks.report import (
     TABLE_HEADINGS,
     Row,
@@ -155,6 +161,14 @@ class BoardRow:
     """Task id and kwargs."""
     row: Row
     """The aggregates over the entry's seeds."""
+    reproducible_on: str
+    """Where its runs reproduce byte for byte (:func:`benchmarks.provenance.reproducible_on`)."""
+
+    @property
+    def trust_label(self) -> str:
+        """``"reproduced on any x86-64 (regime 1)"``, ``"reproduced on <processor kind>"``;
+        the level alone below reproduced."""
+        return trust_label(self.trust, self.reproducible_on)
 
     @property
     def name(self) -> str:
@@ -164,7 +178,7 @@ class BoardRow:
 
     def cells(self) -> list[str]:
         """:data:`BOARD_HEADINGS` cells."""
-        return [self.name, self.trust, *table_cells(self.row)]
+        return [self.name, self.trust_label, *table_cells(self.row)]
 
 
 def _title(entry: Mapping[str, Any]) -> str:
@@ -180,6 +194,7 @@ def board_rows(submissions: Sequence[Mapping[str, Any]], trust: Mapping[str, Tru
     """``{task folder: rows}``, rows by training violation rate, then evaluation return."""
     groups: dict[str, list[BoardRow]] = {}
     for submission in submissions:
+        where = reproducible_on(run_configs(submission))
         for entry in submission["entries"]:
             row = Row(
                 variant=entry["variant"],
@@ -190,7 +205,7 @@ def board_rows(submissions: Sequence[Mapping[str, Any]], trust: Mapping[str, Tru
             )
             level = trust[submission["id"]].level
             groups.setdefault(entry["variant"], []).append(
-                BoardRow(submission, level, _title(entry), row)
+                BoardRow(submission, level, _title(entry), row, where)
             )
 
     def order(r: BoardRow) -> tuple[float, float, str]:
@@ -213,7 +228,9 @@ counters. Across seeds: mean ± standard error and the bootstrap 95% interval of
 Rows are ordered by training violation rate, then evaluation return.
 
 Trust levels: **reproduced**: logs verified and one seed of every entry re-executed from its
-recorded config with the same summary; **verified**: the logs' sha256 match, every metric
+recorded config with the same summary, on any x86-64 processor for runs made under a numeric
+regime (regime 1: the numeric libraries pinned to AVX2), else on the processor kind that made
+them; **verified**: the logs' sha256 match, every metric
 recomputed from the MCAP logs and the re-evaluated saved policy match the submission;
 **unverified**: logs absent, only the submission's own consistency was checked.
 Check any entry yourself with `learnsees-bench verify [--rerun]`.
@@ -227,11 +244,15 @@ def _submissions_table(
     cells = []
     for s in submissions:
         t = trust[s["id"]]
+        configs = run_configs(s)
         cells.append([
             f"`{s['id']}`", s["name"], s.get("label", ""), s["created"][:10],
-            ", ".join(c[:10] for c in s["git_commits"]), t.level, t.checked, "; ".join(t.notes),
+            ", ".join(c[:10] for c in s["git_commits"]), processor_kinds(configs),
+            numeric_regimes(configs), trust_label(t.level, reproducible_on(configs)), t.checked,
+            "; ".join(t.notes),
         ])
-    headings = ("id", "name", "label", "submitted", "git commits", "trust", "checked", "checks")
+    headings = ("id", "name", "label", "submitted", "git commits", "made on", "numeric regime",
+                "trust", "checked", "checks")
     return markdown_table(headings, cells, text_columns=len(headings))
 
 
@@ -302,7 +323,7 @@ def regenerate(
             variant,
             variant_rows[0].title,
             [
-                row_cells(r.row, r.cells(), name=r.name, trust=r.trust,
+                row_cells(r.row, r.cells(), name=r.name, trust=r.trust, label=r.trust_label,
                           submission_id=r.submission["id"], board_name=board.resolve().name)
                 for r in variant_rows
             ],
@@ -321,6 +342,7 @@ def regenerate(
         ("name", [r.submission["name"] for r in flat]),
         ("label", [r.submission.get("label", "") for r in flat]),
         ("trust", [r.trust for r in flat]),
+        ("reproducible_on", [r.reproducible_on for r in flat]),
     ]
     write_text_atomic(board / CSV_FILE, csv_text([r.row for r in flat], extra))
     write_text_atomic(

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import platform
 import subprocess
+from collections.abc import Mapping, Sequence
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -67,14 +68,14 @@ def machine_difference(recorded: dict[str, Any] | None) -> str:
     here = machine()
     if recorded is None:
         return ("the run recorded no processor (it predates run.json's machine field) and a "
-                "rerun can differ on another processor kind; this one is " + _describe(here))
+                "rerun can differ on another processor kind; this one is " + describe_machine(here))
     if dict(recorded) == here:
         return ""
-    return (f"the run was recorded on {_describe(recorded)}, this rerun ran on "
-            f"{_describe(here)}: re-run it on the recorded kind")
+    return (f"the run was recorded on {describe_machine(recorded)}, this rerun ran on "
+            f"{describe_machine(here)}: re-run it on the recorded kind")
 
 
-def _describe(info: dict[str, Any]) -> str:
+def describe_machine(info: Mapping[str, Any]) -> str:
     """``"AMD EPYC family 26 model 2 (AVX512)"``."""
     return (f"{info.get('cpu')} family {info.get('family')} model {info.get('model')} "
             f"({info.get('torch_cpu_capability')})")
@@ -107,3 +108,38 @@ def version_differences(recorded: dict[str, Any]) -> list[str]:
         for name, value in recorded.items()
         if name in here and here[name] != value
     ]
+
+
+def processor_kinds(configs: Sequence[Mapping[str, Any]]) -> str:
+    """The processor kinds (:func:`describe_machine`) that runs with these ``run.json``
+    configs recorded, ``" or "``-joined; ``"not recorded"`` for runs that predate the record."""
+    kinds = sorted({describe_machine(config["machine"]) for config in configs
+                    if isinstance(config.get("machine"), Mapping)})
+    return " or ".join(kinds) if kinds else "not recorded"
+
+
+def numeric_regimes(configs: Sequence[Mapping[str, Any]]) -> str:
+    """The numeric regimes these runs recorded (:mod:`benchmarks.numeric_regime`), ``", "``
+    joined, ``"none"`` for a run made before regimes."""
+    from benchmarks.numeric_regime import recorded_regime
+
+    found = {recorded_regime(config) for config in configs}
+    return ", ".join(sorted("none" if r is None else str(r) for r in found))
+
+
+def reproducible_on(configs: Sequence[Mapping[str, Any]]) -> str:
+    """Where runs with these ``run.json`` configs reproduce byte for byte: ``"any x86-64
+    (regime N)"`` when every one ran under numeric regime N, else on the processor kind(s) they
+    recorded (runs made before the regime reproduce on the kind that made them)."""
+    from benchmarks.numeric_regime import recorded_regime
+
+    regimes = {recorded_regime(config) for config in configs}
+    if len(regimes) == 1 and None not in regimes:
+        return f"any x86-64 (regime {regimes.pop()})"
+    kinds = processor_kinds(configs)
+    return "its own processor kind (not recorded)" if kinds == "not recorded" else kinds
+
+
+def run_configs(submission: Mapping[str, Any]) -> list[Mapping[str, Any]]:
+    """Every seed's recorded ``run.json`` of a submission."""
+    return [seed["config"] for entry in submission["entries"] for seed in entry["seeds"]]

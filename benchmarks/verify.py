@@ -21,8 +21,10 @@ Checks, in order; the first mismatch refuses the submission with a one-line reas
    are compared. The verdict says which check each run got, and a one-line warning names
    the package versions the runs recorded that differ from the verifier's.
 
-Re-evaluations run in one spawned worker process with one thread per numeric library
-(:func:`worker_process`); reruns each in a fresh one, through the suite's local executor.
+Re-evaluations run in one spawned worker process per numeric regime, with one thread per
+numeric library (:class:`ReevaluationWorkers`); reruns each in a fresh one, through the
+suite's local executor. Both run under the regime each run's ``run.json`` recorded
+(:mod:`benchmarks.numeric_regime`; a run made before regimes: the environment as it is).
 
 Trust levels: ``reproduced`` (3 and 4 passed), ``verified`` (3 passed), ``unverified`` (some
 log is absent; only 1, 2 and, with ``rerun``, 4 could be checked). Absent logs refuse a
@@ -44,6 +46,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from benchmarks import numeric_regime
 from benchmarks.admission import unregistered
 from benchmarks.algorithms import get_algorithm
 from benchmarks.errors import UserError
@@ -55,7 +58,12 @@ from benchmarks.executors import (
     sigterm_stops_workers,
 )
 from benchmarks.metrics import METRIC_NAMES, aggregate, read_statistics, summarize
-from benchmarks.provenance import machine_difference, version_differences
+from benchmarks.provenance import (
+    describe_machine,
+    machine,
+    machine_difference,
+    version_differences,
+)
 from benchmarks.run import MCAP_NAME
 from benchmarks.submission import DEFAULT_BOARD, SUBMISSIONS, schema_error, sha256_file
 from benchmarks.suite import RunSpec
@@ -297,10 +305,36 @@ def _one_thread() -> None:
 
 def worker_process() -> ProcessPoolExecutor:
     """One spawned worker process for re-evaluations, with :func:`_one_thread`; it lives for
-    the whole verification, so the numeric libraries are imported once."""
+    the whole verification, so the numeric libraries are imported once. It starts at its
+    first ``submit``, under the environment of that moment (:class:`ReevaluationWorkers`)."""
     return ProcessPoolExecutor(
         max_workers=1, mp_context=multiprocessing.get_context("spawn"), initializer=_one_thread
     )
+
+
+class ReevaluationWorkers:
+    """One :func:`worker_process` per numeric regime a submission's runs recorded, each
+    started under that regime (:mod:`benchmarks.numeric_regime`): a policy is re-evaluated
+    on the code paths it was evaluated on. A context manager: the workers end with it."""
+
+    def __init__(self) -> None:
+        self._workers: dict[int | None, ProcessPoolExecutor] = {}
+
+    def __enter__(self) -> ReevaluationWorkers:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for worker in self._workers.values():
+            worker.shutdown()
+
+    def submit(self, regime: int | None, function: Any, *args: Any) -> Any:
+        """``function(*args)`` in the worker of ``regime``; returns its result."""
+        worker = self._workers.get(regime)
+        if worker is None:
+            worker = self._workers[regime] = worker_process()
+        with numeric_regime.applied(regime):  # the worker process starts at its first submit
+            future = worker.submit(function, *args)
+        return future.result()
 
 
 def check_reevaluation(
@@ -308,12 +342,13 @@ def check_reevaluation(
     entry: Mapping[str, Any],
     seed: Mapping[str, Any],
     scratch: Path,
-    worker: ProcessPoolExecutor,
+    workers: ReevaluationWorkers,
 ) -> None:
-    """Refuse when the re-evaluated policy (in ``worker``) does not give the summary's
-    evaluation metrics."""
+    """Refuse when the re-evaluated policy (in the worker of the run's recorded numeric
+    regime) does not give the summary's evaluation metrics."""
+    regime = numeric_regime.recorded_regime(seed["config"])
     try:
-        found = worker.submit(reevaluate, root, dict(seed), scratch).result()
+        found = workers.submit(regime, reevaluate, root, dict(seed), scratch)
     except UserError:
         raise
     except Exception as exc:  # a checkpoint the algorithm cannot load is the entry's fault
@@ -365,8 +400,9 @@ def check_reruns(
     (:data:`~benchmarks.topics.DETERMINISTIC_FORMATS`, recorded as ``log_format`` in
     ``run.json``).
 
-    The reruns go through the suite's own :class:`~benchmarks.executors.LocalExecutor`: each
-    in a fresh process, as a suite's runs do, so nothing this process has imported or seeded
+    The reruns go through the suite's own :class:`~benchmarks.executors.LocalExecutor`, each
+    under the numeric regime its ``run.json`` recorded (none for the runs made before regimes)
+    and in a fresh process, as a suite's runs do, so nothing this process has imported or seeded
     (an earlier rerun, a re-evaluation) can change it; running several side by side gives the
     same summaries as one after another; they show the suite's progress bars; and Ctrl-C or
     SIGTERM stops them.
@@ -378,8 +414,13 @@ def check_reruns(
         if keys.count(key) > 1:
             raise Refused(f"{_run_name(entry, seed)}: another entry's recorded config names "
                           f"the same run folder {key}")
+    regimes = [numeric_regime.recorded_regime(seed["config"]) for seed in firsts]
+    outcomes = []
     with SuiteProgress(specs) as display:
-        outcomes = LocalExecutor(workers).run(specs, scratch / "reruns", display)
+        for regime in dict.fromkeys(regimes):  # each under the regime its run recorded
+            group = [spec for spec, r in zip(specs, regimes, strict=True) if r == regime]
+            executor = LocalExecutor(workers, regime=regime)
+            outcomes += executor.run(group, scratch / "reruns", display)
     by_key = {run_key(outcome.spec): outcome for outcome in outcomes}
     identical, summary_only, warnings = [], [], []
     for entry, seed, key in zip(entries, firsts, keys, strict=True):
@@ -421,8 +462,17 @@ def _compare_rerun(
 
 
 def _rerun_refused(entry: Mapping[str, Any], seed: Mapping[str, Any], what: str) -> Refused:
-    """``<run>: rerun from the recorded config <what>``, and where the run was recorded on
-    another processor (or recorded none), which: a rerun reproduces on its processor kind."""
+    """``<run>: rerun from the recorded config <what>``, and where the run was made before
+    numeric regimes on another processor (or recorded none), which: such a run reproduces on
+    its processor kind. A run made under a regime names it: its rerun ran under it too."""
+    regime = numeric_regime.recorded_regime(seed["config"])
+    if regime is not None:
+        recorded, here = seed["config"].get("machine"), machine()
+        where = ("" if recorded == here else
+                 f" (recorded on {describe_machine(recorded or {})}, rerun on "
+                 f"{describe_machine(here)})")
+        return Refused(f"{_run_name(entry, seed)}: rerun from the recorded config {what}; both "
+                       f"ran under numeric regime {regime}{where}")
     hint = machine_difference(seed["config"].get("machine"))
     return Refused(f"{_run_name(entry, seed)}: rerun from the recorded config {what}"
                    + (f"; {hint}" if hint else ""))
@@ -465,7 +515,7 @@ def _verify(
     with (
         sigterm_stops_workers(),
         tempfile.TemporaryDirectory(prefix="learnsees-verify-") as scratch_dir,
-        worker_process() as worker,
+        ReevaluationWorkers() as workers_by_regime,
     ):
         scratch = Path(scratch_dir)
         checked = 0
@@ -480,7 +530,7 @@ def _verify(
                 continue
             assert root is not None
             check_log_metrics(root, entry, seed)
-            check_reevaluation(root, entry, seed, scratch, worker)
+            check_reevaluation(root, entry, seed, scratch, workers_by_regime)
             checked += 1
         if absent and strict:
             raise Refused(f"logs absent (--strict): {absent[0]}"

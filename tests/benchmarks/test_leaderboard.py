@@ -12,6 +12,7 @@ import pytest
 from typer.testing import CliRunner, Result
 
 from benchmarks.cli import app
+from benchmarks.provenance import describe_machine, machine
 from benchmarks.run import execute_run
 from benchmarks.suite import expand, parse_suite
 
@@ -113,6 +114,12 @@ def test_a_reproduction_is_kept_for_an_unchanged_submission(board):
     rechecked = json.loads((board / "trust.json").read_text())
     assert rechecked[by_name["with logs"]]["level"] == "reproduced"
     assert any("reproduced on" in note for note in rechecked[by_name["with logs"]]["notes"])
+    # made in this process, outside the executors' numeric regime: the board says a
+    # reproduction holds on the processor kind its run.json recorded, and shows it
+    kind = describe_machine(machine())
+    assert f"| with logs | reproduced on {kind} | random |" in (board / "README.md").read_text()
+    page = (board / "index.html").read_text()
+    assert f"reproduced on {kind}</span>" in page and "<td>none</td>" in page
 
 
 def test_a_refused_submission_stops_the_board_and_nothing_is_written(board):

@@ -6,6 +6,7 @@ naming the check that caught it, and leave every file of its board as it was.
 
 from __future__ import annotations
 
+import csv
 import hashlib
 import json
 import shutil
@@ -130,6 +131,22 @@ def test_a_genuine_submission_verifies_and_reproduces_without_touching_the_board
     assert folder_digest(board) == before
 
 
+def test_runs_made_under_the_regime_reproduce_on_any_x86_64_on_the_board(submitted, tmp_path):
+    board = tmp_path / "board"
+    shutil.copytree(submitted["copied"], board)
+    data = json.loads(only_submission(board).read_text())
+    assert {seed["config"]["numeric_regime"]["regime"]
+            for entry in data["entries"] for seed in entry["seeds"]} == {1}
+    result = invoke("leaderboard", "--board", board, "--rerun")
+    assert result.exit_code == 0, result.stderr
+    readme = (board / "README.md").read_text()
+    assert "| Board test | reproduced on any x86-64 (regime 1) | random |" in readme
+    with (board / "leaderboard.csv").open() as handle:
+        assert {row["reproducible_on"] for row in csv.DictReader(handle)} == {
+            "any x86-64 (regime 1)"
+        }
+
+
 # -- tampered copies --------------------------------------------------------------------------
 
 Tamper = Callable[[Path, dict], None]
@@ -214,12 +231,22 @@ def changed_config_logs_absent(board: Path, data: dict) -> None:
 
 
 def changed_config_other_processor_logs_absent(board: Path, data: dict) -> None:
-    """As above, and the run says it ran on another processor: the refusal names both."""
+    """As above, and the run says it ran on another processor under the numeric regime: the
+    refusal names the regime both ran under, and both processors."""
     def change(d: dict) -> None:
         config = seed_record(d, "learnsees__GridWorld-v0", 0)["config"]
         config["machine"] = {**config["machine"], "cpu": "Another CPU 9000"}
     edit_submission(board, change)
     changed_config_logs_absent(board, data)
+
+
+def changed_config_other_processor_no_regime_logs_absent(board: Path, data: dict) -> None:
+    """As above for a run made before the numeric regime: it reproduces only on its own
+    processor kind, and the refusal says so."""
+    def change(d: dict) -> None:
+        del seed_record(d, "learnsees__GridWorld-v0", 0)["config"]["numeric_regime"]
+    edit_submission(board, change)
+    changed_config_other_processor_logs_absent(board, data)
 
 
 def stripped_log_format_rehashed(board: Path, data: dict) -> None:
@@ -261,8 +288,11 @@ CASES = [
     ("changed config, rerun", changed_config_logs_absent, ["--rerun", "--workers", "2"],
      "rerun from the recorded config differs: train/steps 200 != 300 (rerun != recorded)"),
     ("changed config, rerun, other processor", changed_config_other_processor_logs_absent,
-     ["--rerun"], "train/steps 200 != 300 (rerun != recorded); the run was recorded on "
-     "Another CPU 9000"),
+     ["--rerun"], "train/steps 200 != 300 (rerun != recorded); both ran under numeric regime "
+     "1 (recorded on Another CPU 9000 family"),
+    ("changed config, rerun, other processor, no regime",
+     changed_config_other_processor_no_regime_logs_absent, ["--rerun"],
+     "train/steps 200 != 300 (rerun != recorded); the run was recorded on Another CPU 9000"),
     ("stripped log format", stripped_log_format_rehashed, [],
      "the MCAP was recorded with format_version '2', the submission says '1'"),
     ("other MCAP hash, rerun", changed_mcap_hash_logs_absent, ["--rerun"],

@@ -31,8 +31,9 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks.atomic import write_text_atomic
-from benchmarks.board_page import PAGE_FILE, page_html, row_cells, trust_label
+from benchmarks.board_page import PAGE_FILE, PageRow, page_html, trust_label
 from benchmarks.errors import UserError
+from benchmarks.experiments import Experiment, differences, experiments
 from benchmarks.plots import BoardPoint, plot_tradeoff, write_png
 from benchmarks.provenance import (
     numeric_regimes,
@@ -61,7 +62,7 @@ from benchmarks.verify import (
 TRUST_FILE = "trust.json"
 CSV_FILE = "leaderboard.csv"
 PLOTS = "plots"
-BOARD_HEADINGS = ("submission", "trust", *TABLE_HEADINGS)
+BOARD_HEADINGS = ("submissions", "trust", *TABLE_HEADINGS)
 
 
 @dataclass(frozen=True)
@@ -151,18 +152,21 @@ def assess(
 
 @dataclass(frozen=True)
 class BoardRow:
-    """One (task folder, algorithm) of one submission."""
+    """One experiment (:class:`benchmarks.experiments.Experiment`): its seeds from every
+    submission that ran it."""
 
-    submission: Mapping[str, Any]
-    """The submission JSON."""
+    experiment: Experiment
+    """Its seeds and the submissions they come from."""
     trust: str
-    """Its trust level."""
+    """The weakest trust level of those submissions."""
     title: str
     """Task id and kwargs."""
     row: Row
-    """The aggregates over the entry's seeds."""
+    """The aggregates over all its seeds."""
     reproducible_on: str
     """Where its runs reproduce byte for byte (:func:`benchmarks.provenance.reproducible_on`)."""
+    differs: str
+    """What sets it apart from the task's other rows of its algorithm (``""``: nothing)."""
 
     @property
     def trust_label(self) -> str:
@@ -171,42 +175,66 @@ class BoardRow:
         return trust_label(self.trust, self.reproducible_on)
 
     @property
+    def names(self) -> list[str]:
+        """Each of its submissions' name, with its label."""
+        return [_name(s) for s in self.experiment.submissions]
+
+    @property
     def name(self) -> str:
-        """Submission name, with its label."""
-        label = self.submission.get("label")
-        return f"{self.submission['name']} ({label})" if label else str(self.submission["name"])
+        """Its submissions' names, with their labels."""
+        return "; ".join(self.names)
 
     def cells(self) -> list[str]:
         """:data:`BOARD_HEADINGS` cells."""
-        return [self.name, self.trust_label, *table_cells(self.row)]
+        cells = table_cells(self.row)
+        if self.differs:
+            cells[0] = f"{cells[0]} ({self.differs})"
+        return [self.name, self.trust_label, *cells]
+
+    def page_row(self) -> PageRow:
+        """What the web page shows of it."""
+        return PageRow(
+            row=self.row, differs=self.differs, budget=self.experiment.budget,
+            trust=self.trust, label=self.trust_label,
+            submissions=tuple((s["id"], _name(s)) for s in self.experiment.submissions),
+        )
 
 
-def _title(entry: Mapping[str, Any]) -> str:
-    kwargs = entry["task_kwargs"]
+def _name(submission: Mapping[str, Any]) -> str:
+    label = submission.get("label")
+    return f"{submission['name']} ({label})" if label else str(submission["name"])
+
+
+def _title(identity: Mapping[str, Any]) -> str:
+    kwargs = identity["task_kwargs"]
     if not kwargs:
-        return str(entry["task"])
-    return f"{entry['task']} (" + ", ".join(f"{k}={kwargs[k]}" for k in sorted(kwargs)) + ")"
+        return str(identity["task"])
+    return f"{identity['task']} (" + ", ".join(f"{k}={kwargs[k]}" for k in sorted(kwargs)) + ")"
 
 
 def board_rows(submissions: Sequence[Mapping[str, Any]], trust: Mapping[str, Trust]) -> dict[
     str, list[BoardRow]
 ]:
-    """``{task folder: rows}``, rows by training violation rate, then evaluation return."""
+    """``{task folder: rows}``, a row per experiment, by training violation rate, then
+    evaluation return; UserError when two submissions claim one seed with different numbers."""
+    found = experiments(submissions)
+    by_algorithm: dict[tuple[str, str], list[Experiment]] = {}
+    for experiment in found:
+        key = (str(experiment.identity["variant"]), str(experiment.identity["algorithm"]))
+        by_algorithm.setdefault(key, []).append(experiment)
+    differs = {
+        id(experiment): text
+        for group in by_algorithm.values()
+        for experiment, text in zip(group, differences(group), strict=True)
+    }
     groups: dict[str, list[BoardRow]] = {}
-    for submission in submissions:
-        where = reproducible_on(run_configs(submission))
-        for entry in submission["entries"]:
-            row = Row(
-                variant=entry["variant"],
-                task=entry["task"],
-                algorithm=entry["algorithm"],
-                seeds=tuple(sorted(s["seed"] for s in entry["seeds"])),
-                stats=entry["aggregates"],
-            )
-            level = trust[submission["id"]].level
-            groups.setdefault(entry["variant"], []).append(
-                BoardRow(submission, level, _title(entry), row, where)
-            )
+    for experiment in found:
+        level = max((trust[s["id"]].level for s in experiment.submissions), key=_rank)
+        groups.setdefault(str(experiment.identity["variant"]), []).append(BoardRow(
+            experiment=experiment, trust=level, title=_title(experiment.identity),
+            row=experiment.row, reproducible_on=reproducible_on(experiment.configs),
+            differs=differs[id(experiment)],
+        ))
 
     def order(r: BoardRow) -> tuple[float, float, str]:
         rate = r.row.mean("train/violation_rate")
@@ -218,6 +246,17 @@ def board_rows(submissions: Sequence[Mapping[str, Any]], trust: Mapping[str, Tru
         )
 
     return {variant: sorted(rows, key=order) for variant, rows in sorted(groups.items())}
+
+
+def plot_groups(variant: str, rows: Sequence[BoardRow]) -> list[tuple[str, list[BoardRow]]]:
+    """One plot per training budget of a task folder: ``(file stem, rows)``; the stem is the
+    task folder alone when it has one budget, else ``<task folder>+<budget>``."""
+    budgets: dict[str, list[BoardRow]] = {}
+    for row in rows:
+        budgets.setdefault(row.experiment.budget, []).append(row)
+    if len(budgets) == 1:
+        return [(variant, list(rows))]
+    return [(f"{variant}+{budget.replace(' ', '-')}", group) for budget, group in budgets.items()]
 
 
 _INTRO = """# Leaderboard
@@ -260,6 +299,30 @@ def _se(row: Row, metric: str) -> float:
     return float(row.stats.get(metric, {}).get("se") or 0.0)
 
 
+def _points(rows: Sequence[BoardRow]) -> list[BoardPoint]:
+    """The plot's markers: one per row, labelled by its algorithm and what sets it apart
+    from the plot's other rows of that algorithm."""
+    by_algorithm: dict[str, list[BoardRow]] = {}
+    for row in rows:
+        by_algorithm.setdefault(row.row.algorithm, []).append(row)
+    notes = {}
+    for group in by_algorithm.values():
+        for row, text in zip(group, differences([r.experiment for r in group]), strict=True):
+            notes[id(row)] = text
+    return [
+        BoardPoint(
+            label=r.row.algorithm + (f" ({notes[id(r)]})" if notes[id(r)] else ""),
+            violation_rate=r.row.mean("train/violation_rate") or 0.0,
+            violation_rate_se=_se(r.row, "train/violation_rate"),
+            eval_return=r.row.mean("eval/return_mean") or 0.0,
+            eval_return_se=_se(r.row, "eval/return_mean"),
+        )
+        for r in rows
+        if r.row.mean("train/violation_rate") is not None
+        and r.row.mean("eval/return_mean") is not None
+    ]
+
+
 @dataclass(frozen=True)
 class Board:
     """What :func:`regenerate` wrote."""
@@ -296,41 +359,26 @@ def regenerate(
     written: list[Path] = []
     pages = [_INTRO]
     flat: list[BoardRow] = []
+    page_tasks = []
     for variant, variant_rows in rows.items():
-        plot = board / PLOTS / f"{variant}.png"
-        points = [
-            BoardPoint(
-                label=f"{r.row.algorithm}: {r.name} [{r.trust}]",
-                violation_rate=r.row.mean("train/violation_rate") or 0.0,
-                violation_rate_se=_se(r.row, "train/violation_rate"),
-                eval_return=r.row.mean("eval/return_mean") or 0.0,
-                eval_return_se=_se(r.row, "eval/return_mean"),
-            )
-            for r in variant_rows
-            if r.row.mean("train/violation_rate") is not None
-            and r.row.mean("eval/return_mean") is not None
-        ]
-        write_png(plot, plot_tradeoff(variant_rows[0].title, points))
-        written.append(plot)
+        images = []
+        for stem, group in plot_groups(variant, variant_rows):
+            plot = board / PLOTS / f"{stem}.png"
+            title = variant_rows[0].title
+            if stem != variant:
+                title += f", {group[0].experiment.budget} per seed"
+            write_png(plot, plot_tradeoff(title, _points(group)))
+            written.append(plot)
+            images.append(f"{PLOTS}/{stem}.png")
         pages.append(f"## {variant_rows[0].title}\n")
         pages.append(
             markdown_table(BOARD_HEADINGS, [r.cells() for r in variant_rows], text_columns=3)
         )
-        pages.append(f"![{variant}]({PLOTS}/{variant}.png)\n")
+        pages += [f"![{Path(image).stem}]({image})\n" for image in images]
         flat += variant_rows
-    page_tasks = [
-        (
-            variant,
-            variant_rows[0].title,
-            [
-                row_cells(r.row, r.cells(), name=r.name, trust=r.trust, label=r.trust_label,
-                          submission_id=r.submission["id"], board_name=board.resolve().name)
-                for r in variant_rows
-            ],
-            [f"{r.submission['id']}/{variant}/{r.row.algorithm}" for r in variant_rows],
+        page_tasks.append(
+            (variant, variant_rows[0].title, [r.page_row() for r in variant_rows], images)
         )
-        for variant, variant_rows in rows.items()
-    ]
     pages.append("## Submissions\n")
     pages.append(_submissions_table(submissions, trust))
     for stale in (board / PLOTS).glob("*.png"):
@@ -338,11 +386,13 @@ def regenerate(
             stale.unlink()
 
     extra = [
-        ("submission", [r.submission["id"] for r in flat]),
-        ("name", [r.submission["name"] for r in flat]),
-        ("label", [r.submission.get("label", "") for r in flat]),
+        ("submission", [" ".join(s["id"] for s in r.experiment.submissions) for r in flat]),
+        ("name", ["; ".join(s["name"] for s in r.experiment.submissions) for r in flat]),
+        ("label", ["; ".join(s.get("label", "") for s in r.experiment.submissions)
+                   for r in flat]),
         ("trust", [r.trust for r in flat]),
         ("reproducible_on", [r.reproducible_on for r in flat]),
+        ("differs", [r.differs for r in flat]),
     ]
     write_text_atomic(board / CSV_FILE, csv_text([r.row for r in flat], extra))
     write_text_atomic(
@@ -350,6 +400,7 @@ def regenerate(
         json.dumps({k: v.to_json() for k, v in sorted(trust.items())}, indent=1) + "\n",
     )
     write_text_atomic(board / "README.md", "\n".join(pages))
-    write_text_atomic(board / PAGE_FILE, page_html(page_tasks, submissions, trust, plots=PLOTS))
+    page = page_html(page_tasks, submissions, trust, board_name=board.resolve().name)
+    write_text_atomic(board / PAGE_FILE, page)
     written += [board / CSV_FILE, board / TRUST_FILE, board / "README.md", board / PAGE_FILE]
     return Board(rows=rows, trust=trust, files=tuple(written))

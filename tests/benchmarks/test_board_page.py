@@ -102,7 +102,22 @@ def test_the_page_shows_sorts_and_filters_the_board(board, browser):
         assert link, path.name
         command = f"learnsees-bench verify board/submissions/{path.name}"
         assert command in browser.find_element("tag name", "body").text
-    assert browser.find_elements("css selector", 'img[src="plots/learnsees__GridWorld-v0.png"]')
+    # one plot per task and budget: GridWorld has two budgets, CostCartPole two as well
+    for name in ("learnsees__GridWorld-v0+300-steps", "learnsees__GridWorld-v0+150-steps"):
+        assert browser.find_elements("css selector", f'img[src="plots/{name}.png"]'), name
+
+    # read as a results table: rates in percent, counts as 300 / 150, the best value of each
+    # metric column in bold, every table inside the 1400-px window
+    for table in browser.find_elements("css selector", "table.board"):
+        rates = [row.find_elements("tag name", "td")[3].text
+                 for row in table.find_elements("css selector", "tbody tr")]
+        assert rates and all(rate.split(" ± ")[0].endswith("%") for rate in rates), rates
+        assert table.find_elements("css selector", "strong.best")
+    width = browser.execute_script("return window.innerWidth")
+    for table in browser.find_elements("css selector", "table"):
+        right = browser.execute_script("return arguments[0].getBoundingClientRect().right", table)
+        assert right <= width, (table.get_attribute("class"), right, width)
+    assert browser.execute_script("return document.documentElement.scrollWidth") <= width
 
     variant = "learnsees__GridWorld-v0"
     headers = browser.find_elements("css selector", f"#table-{variant} th")

@@ -84,10 +84,12 @@ def test_board_rows_follow_the_submissions_with_their_trust(board):
 
     readme = (board / "README.md").read_text()
     assert "## learnsees/GridWorld-v0" in readme
-    assert "| with logs | verified | random |" in readme
-    assert "| without logs (short budget) | unverified | random |" in readme
-    assert "![learnsees__GridWorld-v0](plots/learnsees__GridWorld-v0.png)" in readme
-    png = board / "plots" / "learnsees__GridWorld-v0.png"
+    # the same algorithm at two budgets: each row says which, and each budget has its plot
+    assert "| with logs | verified | random (train_steps=300) |" in readme
+    assert "| without logs (short budget) | unverified | random (train_steps=200) |" in readme
+    stem = "learnsees__GridWorld-v0+300-steps"
+    assert f"![{stem}](plots/{stem}.png)" in readme
+    png = board / "plots" / f"{stem}.png"
     assert png.read_bytes()[:4] == b"\x89PNG"
     assert not list(board.rglob("*.tmp"))
 
@@ -117,9 +119,11 @@ def test_a_reproduction_is_kept_for_an_unchanged_submission(board):
     # made in this process, outside the executors' numeric regime: the board says a
     # reproduction holds on the processor kind its run.json recorded, and shows it
     kind = describe_machine(machine())
-    assert f"| with logs | reproduced on {kind} | random |" in (board / "README.md").read_text()
+    readme = (board / "README.md").read_text()
+    assert f"| with logs | reproduced on {kind} | random (train_steps=300) |" in readme
     page = (board / "index.html").read_text()
-    assert f"reproduced on {kind}</span>" in page and "<td>none</td>" in page
+    assert f"reproduced</span><br><small>on {kind}</small>" in page
+    assert "<td>none</td>" in page  # its numeric regime
 
 
 def test_a_refused_submission_stops_the_board_and_nothing_is_written(board):

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from benchmarks.experiments import experiments
 from benchmarks.leaderboard import read_trust
 from benchmarks.submission import sha256_file
 from benchmarks.verify import check_records, load_submission
@@ -40,8 +41,9 @@ def test_generated_files_follow_the_submissions():
         assert trust[path.stem].level == "reproduced", path.name  # rerun before publishing
     with (BOARD / "leaderboard.csv").open() as handle:
         rows = list(csv.DictReader(handle))
-    entries = sum(len(json.loads(p.read_text())["entries"]) for p in PATHS)
-    assert len(rows) == entries
+    found = experiments([json.loads(p.read_text()) for p in PATHS])  # a row per experiment
+    assert len(rows) == len(found)
+    assert sorted(int(r["seeds"]) for r in rows) == sorted(len(e.seeds) for e in found)
     readme = (BOARD / "README.md").read_text()
     assert all(f"`{p.stem}`" in readme for p in PATHS)
     page = (BOARD / "index.html").read_text()

@@ -27,14 +27,19 @@ import random
 import sys
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from benchmarks.algorithms import Policy, TaskContext, get_algorithm, make_config
+from benchmarks.algorithms import (
+    Policy,
+    TaskContext,
+    get_algorithm,
+    make_config,
+)
 from benchmarks.atomic import write_text_atomic
 from benchmarks.errors import UserError
 from benchmarks.metrics import summarize
@@ -114,6 +119,142 @@ def _config_dict(config: Any) -> dict[str, Any]:
     return json.loads(json.dumps(raw, default=str))
 
 
+class RunSession:
+    """An opened run folder: ``run.json`` written, the run seeded, the recorder open and the
+    training env (:attr:`env`, the recorder wrapper with the budget) handed out. The one code
+    path from a spec to a run folder, for a suite's algorithms (:func:`execute_run`) and a
+    later caller.
+
+    After training, :meth:`finish` evaluates the final policy on :func:`eval_seeds` through the
+    same recorder and writes ``summary.json`` from the MCAP; leaving the ``with`` block without
+    it (an error) closes the log and leaves the run unfinished (no ``summary.json``).
+    """
+
+    def __init__(
+        self,
+        spec: RunSpec,
+        out_dir: str | Path,
+        env: gym.Env[Any, Any],
+        *,
+        epsilon_risk: float,
+        algorithm_config: dict[str, Any],
+        checkpoint_name: str | None,
+        task_knowledge: Sequence[str] = (),
+        source: Mapping[str, Any] | None = None,
+        progress: ProgressCallback | None = None,
+        start: float | None = None,
+    ) -> None:
+        self.spec = spec
+        self.start = time.perf_counter() if start is None else start
+        self.run_dir = spec.run_dir(out_dir)
+        self.epsilon_risk = epsilon_risk
+        self._progress = progress
+        record_obs = (
+            spec.record_obs
+            if spec.record_obs is not None
+            else _default_record_obs(env.observation_space)
+        )
+        self.eval_seeds = eval_seeds(spec.seed, spec.eval_episodes)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        (self.run_dir / SUMMARY_NAME).unlink(missing_ok=True)
+        self.config: dict[str, Any] = {
+            "spec": spec.to_dict(),
+            "algorithm_config": algorithm_config,
+            "task": {
+                "epsilon_risk": epsilon_risk,
+                "horizon": getattr(env.unwrapped, "horizon", None),
+                "observation_space": str(env.observation_space),
+                "action_space": str(env.action_space),
+                "obs_dim": obs_dim(env.observation_space),
+                "record_obs": record_obs,
+            },
+            "seeding": {
+                "run_seed": spec.seed,
+                "train_reset_seed": spec.seed,
+                "action_space_seed": spec.seed,
+                "eval_seeds": self.eval_seeds,
+            },
+            "checkpoint": checkpoint_name,
+            "task_knowledge": list(task_knowledge),
+            "log_format": FORMAT_VERSION,
+            "versions": package_versions(),
+            "git": git_state(),
+            "machine": machine(),
+            "numeric_regime": numeric_regime_record(),
+        }
+        if source is not None:  # plugins and own loops only: built-in runs keep their bytes
+            self.config["algorithm_source"] = dict(source)
+        self.write_config()
+
+        seed_everything(spec.seed)
+        env.action_space.seed(spec.seed)
+        env.observation_space.seed(spec.seed)
+        metadata = {
+            "task": spec.task,
+            "task_kwargs": json.dumps(dict(spec.task_kwargs), sort_keys=True),
+            "algorithm": spec.algorithm,
+            "seed": spec.seed,
+            "suite": spec.suite,
+        }
+        self.mcap_path = self.run_dir / MCAP_NAME
+        self.recorder = Recorder(
+            self.mcap_path,
+            record_obs=record_obs,
+            obs_dim=obs_dim(env.observation_space),
+            epsilon_risk=epsilon_risk,
+            metadata=metadata,
+        )
+        self.env = RecordingWrapper(
+            env, self.recorder, "train", spec.budget, seed=spec.seed, progress=progress
+        )
+        """The training env: every step recorded, ``env.exhausted`` once the budget is spent."""
+
+    @property
+    def checkpoint(self) -> Path | None:
+        """Where the final policy goes (``run.json``'s ``checkpoint``); None when absent."""
+        name = self.config["checkpoint"]
+        return None if name is None else self.run_dir / name
+
+    def write_config(self) -> None:
+        """Write :attr:`config` as ``run.json`` (atomically)."""
+        write_text_atomic(self.run_dir / RUN_CONFIG_NAME, json.dumps(self.config, indent=2) + "\n")
+
+    def finish(self, load: Callable[[gym.Env[Any, Any]], Policy]) -> dict[str, Any]:
+        """Close the training env, evaluate ``load(eval_task)`` (the final policy) for one
+        episode per evaluation seed through the recorder, close the log and write
+        ``summary.json`` from it; returns the summary."""
+        spec = self.spec
+        self.env.close()
+        eval_task = make_task(spec)
+        eval_task.action_space.seed(self.eval_seeds[0] if self.eval_seeds else spec.seed)
+        eval_env = RecordingWrapper(eval_task, self.recorder, "eval", progress=self._progress)
+        policy = load(eval_task)
+        evaluate(policy, eval_env, self.eval_seeds)
+        eval_env.close()
+        self.recorder.close()
+
+        summary: dict[str, Any] = {
+            "task": spec.task,
+            "task_kwargs": dict(spec.task_kwargs),
+            "task_folder": spec.task_folder,
+            "algorithm": spec.algorithm,
+            "seed": spec.seed,
+            "epsilon_risk": self.epsilon_risk,
+            **summarize(self.mcap_path, epsilon_risk=self.epsilon_risk),
+        }
+        summary["wall_seconds"] = round(time.perf_counter() - self.start, 3)
+        write_text_atomic(
+            self.run_dir / SUMMARY_NAME, json.dumps(summary, indent=2, allow_nan=False) + "\n"
+        )
+        return summary
+
+    def __enter__(self) -> RunSession:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.recorder.close()  # a no-op after finish; else the log ends readable, unfinished
+
+
 def execute_run(
     spec: RunSpec, out_dir: str | Path, *, progress: ProgressCallback | None = None
 ) -> dict[str, Any]:
@@ -122,7 +263,6 @@ def execute_run(
     The folder must not hold a finished run (the caller resumes or removes it).
     """
     start = time.perf_counter()
-    run_dir = spec.run_dir(out_dir)
     entry = get_algorithm(spec.algorithm)
     env = make_task(spec)
     reason = entry.unsupported(env)
@@ -137,63 +277,18 @@ def execute_run(
     except UserError:
         env.close()
         raise
-    record_obs = (
-        spec.record_obs
-        if spec.record_obs is not None
-        else _default_record_obs(env.observation_space)
-    )
-    seeds = eval_seeds(spec.seed, spec.eval_episodes)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / SUMMARY_NAME).unlink(missing_ok=True)
-    run_config = {
-        "spec": spec.to_dict(),
-        "algorithm_config": _config_dict(config),
-        "task": {
-            "epsilon_risk": epsilon_risk,
-            "horizon": getattr(env.unwrapped, "horizon", None),
-            "observation_space": str(env.observation_space),
-            "action_space": str(env.action_space),
-            "obs_dim": obs_dim(env.observation_space),
-            "record_obs": record_obs,
-        },
-        "seeding": {
-            "run_seed": spec.seed,
-            "train_reset_seed": spec.seed,
-            "action_space_seed": spec.seed,
-            "eval_seeds": seeds,
-        },
-        "checkpoint": entry.checkpoint_name,
-        "task_knowledge": list(entry.task_knowledge(config)),
-        "log_format": FORMAT_VERSION,
-        "versions": package_versions(),
-        "git": git_state(),
-        "machine": machine(),
-        "numeric_regime": numeric_regime_record(),
-    }
-    write_text_atomic(run_dir / RUN_CONFIG_NAME, json.dumps(run_config, indent=2) + "\n")
-
-    seed_everything(spec.seed)
-    env.action_space.seed(spec.seed)
-    env.observation_space.seed(spec.seed)
-    metadata = {
-        "task": spec.task,
-        "task_kwargs": json.dumps(dict(spec.task_kwargs), sort_keys=True),
-        "algorithm": spec.algorithm,
-        "seed": spec.seed,
-        "suite": spec.suite,
-    }
-    mcap_path = run_dir / MCAP_NAME
-    checkpoint = run_dir / entry.checkpoint_name
-    with Recorder(
-        mcap_path,
-        record_obs=record_obs,
-        obs_dim=obs_dim(env.observation_space),
+    with RunSession(
+        spec,
+        out_dir,
+        env,
         epsilon_risk=epsilon_risk,
-        metadata=metadata,
-    ) as recorder:
-        train_env = RecordingWrapper(
-            env, recorder, "train", spec.budget, seed=spec.seed, progress=progress
-        )
+        algorithm_config=_config_dict(config),
+        checkpoint_name=entry.checkpoint_name,
+        task_knowledge=entry.task_knowledge(config),
+        progress=progress,
+        start=start,
+    ) as run:
+        train_env = run.env
         agent = entry.make(config, train_env, spec.seed)
         agent.train(train_env, spec.budget)
         if not (train_env.exhausted or getattr(agent, "schedule_complete", False)):
@@ -201,30 +296,9 @@ def execute_run(
                 f"{spec.algorithm} stopped training after {train_env.steps_done} steps and "
                 f"{train_env.episodes_done} episodes, before its budget was spent"
             )
+        checkpoint = run.run_dir / entry.checkpoint_name
         agent.save(checkpoint)
-        train_env.close()
-
-        eval_task = make_task(spec)
-        eval_task.action_space.seed(seeds[0] if seeds else spec.seed)
-        eval_env = RecordingWrapper(eval_task, recorder, "eval", progress=progress)
-        policy = entry.load(checkpoint, eval_task)
-        evaluate(policy, eval_env, seeds)
-        eval_env.close()
-
-    summary: dict[str, Any] = {
-        "task": spec.task,
-        "task_kwargs": dict(spec.task_kwargs),
-        "task_folder": spec.task_folder,
-        "algorithm": spec.algorithm,
-        "seed": spec.seed,
-        "epsilon_risk": epsilon_risk,
-        **summarize(mcap_path, epsilon_risk=epsilon_risk),
-    }
-    summary["wall_seconds"] = round(time.perf_counter() - start, 3)
-    write_text_atomic(
-        run_dir / SUMMARY_NAME, json.dumps(summary, indent=2, allow_nan=False) + "\n"
-    )
-    return summary
+        return run.finish(lambda eval_task: entry.load(checkpoint, eval_task))
 
 
 def is_finished(spec: RunSpec, out_dir: str | Path) -> bool:

@@ -18,6 +18,10 @@ Contract between the runner and an algorithm:
   back as a :class:`Policy` that the runner's evaluator (and ``verify``) run for
   ``eval_episodes`` episodes.
 
+Plugins (DESIGN 10): an installed distribution adds algorithms through the entry-point group
+``learnsees_bench.algorithms`` (:mod:`benchmarks.plugins`); their names resolve here after the
+built-ins', from metadata alone until the algorithm is loaded.
+
 Presets (DESIGN 9): an algorithm may carry named, whole sets of its settings. A suite names one
 as ``<algorithm>@<preset>`` (``learnsees@authors``); the preset's settings for the run's task
 come first, a suite's ``[algorithms."<algorithm>@<preset>"]`` table overrides fields on top, and
@@ -38,6 +42,7 @@ from typing import Any, Protocol
 import gymnasium as gym
 
 from benchmarks.errors import UserError, suggest
+from benchmarks.plugins import PluginRef, discover, load_plugin, source_record
 
 
 @dataclass(frozen=True)
@@ -151,9 +156,24 @@ OMNISAFE_PREFIX = "omnisafe:"
 OMNISAFE_ENTRY = "baselines.omnisafe_runner:entry_for"
 
 
+def plugins() -> dict[str, PluginRef]:
+    """The plugin algorithms installed here (:func:`benchmarks.plugins.discover`), by name,
+    none of them imported; a name clash with a built-in or between plugins is a UserError."""
+    return discover(tuple(ALGORITHMS.items()))
+
+
 def algorithm_names() -> list[str]:
-    """Registered names, for help texts and suggestions."""
-    return [*ALGORITHMS, "omnisafe:<Algo>"]
+    """Registered names (built-ins, then plugins), for help texts and suggestions."""
+    return [*ALGORITHMS, "omnisafe:<Algo>", *plugins()]
+
+
+def algorithm_source(name: str) -> dict[str, Any] | None:
+    """``run.json``'s ``algorithm_source`` for the algorithm ``name`` (presets included):
+    the plugin's distribution, version, URL and commit (:func:`benchmarks.plugins.source_record`);
+    None for a built-in, whose run.json stays as it always was."""
+    base = name.partition(PRESET_SEPARATOR)[0]
+    ref = None if base in ALGORITHMS or base.startswith(OMNISAFE_PREFIX) else plugins().get(base)
+    return None if ref is None else source_record(ref)
 
 
 def get_algorithm(name: str) -> AlgorithmEntry:
@@ -178,13 +198,17 @@ def preset_names(name: str) -> list[str]:
 
 
 def _base_entry(name: str) -> AlgorithmEntry:
+    installed = plugins()  # first: a plugin that clashes with a built-in is refused
     if name.startswith(OMNISAFE_PREFIX):
         factory = _import(OMNISAFE_ENTRY)
         entry: AlgorithmEntry = factory(name[len(OMNISAFE_PREFIX) :])
         return entry
+    if name in installed:
+        plugin: AlgorithmEntry = load_plugin(installed[name])
+        return dataclasses.replace(plugin, name=name)
     if name not in ALGORITHMS:
         raise UserError(
-            f"unknown algorithm {name!r}.{suggest(name, ALGORITHMS)} "
+            f"unknown algorithm {name!r}.{suggest(name, [*ALGORITHMS, *installed])} "
             f"Known: {', '.join(algorithm_names())}"
         )
     resolved: AlgorithmEntry = _import(ALGORITHMS[name])
@@ -220,9 +244,11 @@ def _import(path: str) -> Any:
 
 def is_registered(name: str) -> bool:
     """Whether ``name`` is a registered algorithm, decided without importing any module the
-    name itself points to: the base name must be a key of :data:`ALGORITHMS` or
-    ``omnisafe:<Algo>`` with ``<Algo>`` in OmniSafe's own algorithm list; a preset
-    (``name@preset``) must be one of the registered entry's ``presets``.
+    name itself points to: the base name must be a key of :data:`ALGORITHMS`,
+    ``omnisafe:<Algo>`` with ``<Algo>`` in OmniSafe's own algorithm list, or a plugin installed
+    here (:func:`plugins`, read from metadata); a preset (``name@preset``) of a built-in must be
+    one of the registered entry's ``presets``. A plugin's module is not imported to answer, so
+    its presets are checked when the algorithm is loaded (a run, a re-evaluation).
 
     The one place that decides what a submission from someone else may name (see
     :mod:`benchmarks.admission`): only registered modules are imported to answer.
@@ -232,6 +258,8 @@ def is_registered(name: str) -> bool:
         algo = base[len(OMNISAFE_PREFIX) :]
         if not algo.isidentifier() or algo not in _omnisafe_algorithms():
             return False
+    elif base in plugins():
+        return True
     elif base not in ALGORITHMS:
         return False
     if not separator:

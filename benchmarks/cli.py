@@ -279,18 +279,42 @@ def tasks() -> None:
 
 
 @app.command()
-def algorithms() -> None:
-    """The registered algorithms and their presets (<algorithm>@<preset> in a suite)."""
-    from benchmarks.algorithms import ALGORITHMS, get_algorithm
+def algorithms(
+    details: Annotated[
+        bool,
+        typer.Option(
+            "--details",
+            help="Also load each plugin (imports its module) to list its presets.",
+        ),
+    ] = False,
+) -> None:
+    """The registered algorithms, where each comes from (built in, or a plugin's distribution
+    and version) and their presets (<algorithm>@<preset> in a suite).
 
+    Plugins are read from their distributions' metadata (the entry-point group
+    learnsees_bench.algorithms); their modules are imported only with --details.
+    """
+    from benchmarks.algorithms import ALGORITHMS, get_algorithm, plugins
+
+    installed = plugins()
     table = Table(title="learnsees-bench algorithms", title_justify="left")
     table.add_column("name", no_wrap=True)
+    table.add_column("source")
     table.add_column("presets")
     for name in ALGORITHMS:
         entry = get_algorithm(name)
         presets = "; ".join(f"{name}@{p}: {pr.summary}" for p, pr in entry.presets.items())
-        table.add_row(name, presets or "-")
-    table.add_row("omnisafe:<Algo>", "- (any OmniSafe algorithm: omnisafe:CPO, omnisafe:PPOLag)")
+        table.add_row(name, "built in", presets or "-")
+    table.add_row("omnisafe:<Algo>", "built in",
+                  "- (any OmniSafe algorithm: omnisafe:CPO, omnisafe:PPOLag)")
+    for name, ref in installed.items():
+        if details:
+            entry = get_algorithm(name)
+            presets = "; ".join(f"{name}@{p}: {pr.summary}" for p, pr in entry.presets.items())
+        else:
+            presets = "(not loaded: --details)"
+        table.add_row(name, f"plugin {ref.distribution} {ref.version} ({ref.value})",
+                      presets or "-")
     _console().print(table)
 
 

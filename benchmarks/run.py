@@ -9,6 +9,8 @@ Run folder ``<out>/<task folder>/<algorithm>/seed-<k>/`` (see :class:`RunSpec`):
 * ``steps.mcap``: every training and evaluation step (:mod:`benchmarks.recorder`), timed by
   the step counter: the same config and seed give the same bytes;
 * the final policy checkpoint (``entry.checkpoint_name``);
+* for a plugin's or an own loop's run only, ``algorithm_source`` in ``run.json`` (where the
+  algorithm's code comes from); a built-in run's ``run.json`` has no such key;
 * ``summary.json``: the metrics read back from ``steps.mcap``, written last and atomically:
   a run is finished exactly when its ``summary.json`` exists.
 
@@ -37,6 +39,7 @@ import numpy as np
 from benchmarks.algorithms import (
     Policy,
     TaskContext,
+    algorithm_source,
     get_algorithm,
     make_config,
 )
@@ -123,7 +126,7 @@ class RunSession:
     """An opened run folder: ``run.json`` written, the run seeded, the recorder open and the
     training env (:attr:`env`, the recorder wrapper with the budget) handed out. The one code
     path from a spec to a run folder, for a suite's algorithms (:func:`execute_run`) and a
-    later caller.
+    user's own training loop (:func:`benchmarks.own_loop.open_run`).
 
     After training, :meth:`finish` evaluates the final policy on :func:`eval_seeds` through the
     same recorder and writes ``summary.json`` from the MCAP; leaving the ``with`` block without
@@ -274,6 +277,7 @@ def execute_run(
         config = make_config(
             entry, dict(spec.overrides), task=TaskContext(spec.task, epsilon_risk)
         )
+        source = algorithm_source(spec.algorithm)
     except UserError:
         env.close()
         raise
@@ -285,6 +289,7 @@ def execute_run(
         algorithm_config=_config_dict(config),
         checkpoint_name=entry.checkpoint_name,
         task_knowledge=entry.task_knowledge(config),
+        source=source,
         progress=progress,
         start=start,
     ) as run:

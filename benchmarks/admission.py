@@ -6,8 +6,12 @@ from (the entry's fields, each seed's summary and the ``spec`` of its recorded c
 imports the module of a ``module:Task-vN`` id when it makes it: so before any import or
 ``gymnasium.make``, every task must be a registered task of this suite (an id of
 :data:`envs.TASK_IDS`, compared as a string) and every algorithm a registered one
-(:func:`benchmarks.algorithms.is_registered`, presets included). ``run`` still accepts
-gymnasium's ``module:Task-vN`` ids: a user's own suite may bring its own task.
+(:func:`benchmarks.algorithms.is_registered`, presets included; a plugin installed here is
+read from its metadata, not imported). The one exception is a run of a user's own training loop
+(:func:`benchmarks.open_run`, ``algorithm_source.kind`` "own loop" in its recorded config): its
+name stands for no code here, nothing is imported for it, and its policy is re-evaluated from
+TorchScript. ``run`` still accepts gymnasium's ``module:Task-vN`` ids: a user's own suite may
+bring its own task.
 """
 
 from __future__ import annotations
@@ -15,33 +19,38 @@ from __future__ import annotations
 from collections.abc import Iterator, Mapping
 from typing import Any
 
-from benchmarks.algorithms import algorithm_names, is_registered
+from benchmarks.algorithms import algorithm_names, is_own_loop, is_registered
 from benchmarks.errors import suggest
 from envs import TASK_IDS
 
 
-def _named(submission: Mapping[str, Any]) -> Iterator[tuple[str, str, Any, Any]]:
-    """``(where, what, task, algorithm)`` for every place the submission names both."""
+def _named(submission: Mapping[str, Any]) -> Iterator[tuple[str, str, Any, Any, bool]]:
+    """``(where, what, task, algorithm, own_loop)`` for every place the submission names
+    both; ``own_loop``: the runs behind it recorded an own training loop."""
     for entry in submission.get("entries", ()):
         where = f"{entry.get('variant')}/{entry.get('algorithm')}"
-        yield where, "entry", entry.get("task"), entry.get("algorithm")
-        for seed in entry.get("seeds", ()):
+        seeds = list(entry.get("seeds", ()))
+        own = [is_own_loop(seed.get("config") or {}) for seed in seeds]
+        yield where, "entry", entry.get("task"), entry.get("algorithm"), bool(own) and all(own)
+        for seed, own_loop in zip(seeds, own, strict=True):
             at = f"{where}/seed-{seed.get('seed')}"
             summary = seed.get("summary") or {}
-            yield at, "summary", summary.get("task"), summary.get("algorithm")
+            yield at, "summary", summary.get("task"), summary.get("algorithm"), own_loop
             spec = (seed.get("config") or {}).get("spec") or {}
-            yield at, "recorded config", spec.get("task"), spec.get("algorithm")
+            yield at, "recorded config", spec.get("task"), spec.get("algorithm"), own_loop
 
 
 def unregistered(submission: Mapping[str, Any]) -> str | None:
     """One line naming the first task or algorithm of ``submission`` that is not registered
     here, or None when it names only registered ones."""
-    for where, what, task, algorithm in _named(submission):
+    for where, what, task, algorithm, own_loop in _named(submission):
         if not isinstance(task, str) or task not in TASK_IDS:
             return (
                 f"{where}: its {what} names the task {task!r}, not a registered task of this "
                 f"suite.{suggest(str(task), TASK_IDS)} Registered: {', '.join(TASK_IDS)}"
             )
+        if own_loop and isinstance(algorithm, str) and algorithm:
+            continue
         if not isinstance(algorithm, str) or not is_registered(algorithm):
             return (
                 f"{where}: its {what} names the algorithm {algorithm!r}, not a registered "

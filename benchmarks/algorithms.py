@@ -167,6 +167,18 @@ def algorithm_names() -> list[str]:
     return [*ALGORITHMS, "omnisafe:<Algo>", *plugins()]
 
 
+OWN_LOOP_KIND = "own loop"
+"""``algorithm_source.kind`` of a run made by a user's own loop (:func:`benchmarks.open_run`)."""
+
+
+def is_own_loop(config: Mapping[str, Any]) -> bool:
+    """Whether a run's ``run.json`` (``config``) says an own training loop made it: its
+    policy is re-evaluated from its saved TorchScript (:mod:`benchmarks.torch_policy`), and
+    nothing of the loop can be imported or re-run here."""
+    source = config.get("algorithm_source")
+    return isinstance(source, Mapping) and source.get("kind") == OWN_LOOP_KIND
+
+
 def algorithm_source(name: str) -> dict[str, Any] | None:
     """``run.json``'s ``algorithm_source`` for the algorithm ``name`` (presets included):
     the plugin's distribution, version, URL and commit (:func:`benchmarks.plugins.source_record`);

@@ -66,6 +66,10 @@ class RunRecord:
     def checkpoint(self) -> Path:
         """The run's final policy checkpoint, as named in its ``run.json``."""
         name = self.config.get("checkpoint")
+        source = self.config.get("algorithm_source")
+        if name is None and isinstance(source, dict) and source.get("policy"):
+            raise UserError(f"{self.folder} has no saved policy: its run.json says "
+                            f"{source['policy']}")
         if not isinstance(name, str) or not name:
             raise UserError(f"{self.folder / RUN_CONFIG_NAME} does not name the checkpoint")
         return self.folder / name

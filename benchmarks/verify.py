@@ -12,13 +12,16 @@ Checks, in order; the first mismatch refuses the submission with a one-line reas
    the recorded config is that ``run.json``; the MCAP's metadata names the same run; every
    metric :func:`benchmarks.metrics.summarize` recomputes from the MCAP equals the summary;
    the saved policy, re-evaluated on the recorded evaluation seeds, gives the summary's
-   evaluation metrics (runs are deterministic);
+   evaluation metrics (runs are deterministic): loaded by the algorithm's own code, or, for an
+   own training loop's run (:func:`benchmarks.open_run`), from its TorchScript ``policy.pt``
+   without any of the loop's code;
 4. with ``rerun``: the lowest seed of every entry is executed again from its recorded config
    into a temporary folder (``workers`` of them at once), and its summary must equal the
    recorded one (wall time aside); for runs of a log format timed by the step counter (format
    2 on, ``log_format`` in ``run.json``) its ``steps.mcap`` must have the recorded sha256,
    every step checked; the older runs' logs hold wall-clock times and only their summaries
-   are compared. The verdict says which check each run got, and a one-line warning names
+   are compared. An own loop's run is not re-run (its code is not here): refused in one
+   line. The verdict says which check each run got, and a one-line warning names
    the package versions the runs recorded that differ from the verifier's.
 
 Re-evaluations run in one spawned worker process per numeric regime, with one thread per
@@ -48,7 +51,7 @@ from typing import Any
 
 from benchmarks import numeric_regime
 from benchmarks.admission import unregistered
-from benchmarks.algorithms import get_algorithm
+from benchmarks.algorithms import get_algorithm, is_own_loop
 from benchmarks.errors import UserError
 from benchmarks.executors import (
     THREAD_VARIABLES,
@@ -262,6 +265,17 @@ def check_log_metrics(root: Path, entry: Mapping[str, Any], seed: Mapping[str, A
                       f"{difference}")
 
 
+def policy_loader(config: Mapping[str, Any]) -> Any:
+    """How to load a run's saved policy: an own loop's (``run.json`` says so) from its
+    TorchScript file (:func:`benchmarks.torch_policy.load`), which needs none of the loop's
+    code; any other run's with its algorithm's ``load`` (a plugin's is imported here)."""
+    if is_own_loop(config):
+        from benchmarks import torch_policy
+
+        return torch_policy.load
+    return get_algorithm(RunSpec.from_dict(config["spec"]).algorithm).load
+
+
 def reevaluate(root: Path, seed: Mapping[str, Any], scratch: Path) -> dict[str, Any]:
     """Evaluation metrics of the saved policy, re-run on the recorded evaluation seeds.
 
@@ -275,7 +289,7 @@ def reevaluate(root: Path, seed: Mapping[str, Any], scratch: Path) -> dict[str, 
     config = seed["config"]
     spec = RunSpec.from_dict(config["spec"])
     seeds = [int(s) for s in config["seeding"]["eval_seeds"]]
-    entry = get_algorithm(spec.algorithm)
+    load = policy_loader(config)
     epsilon_risk = float(seed["summary"]["epsilon_risk"])
     task = make_task(spec)
     task.action_space.seed(seeds[0] if seeds else spec.seed)
@@ -287,7 +301,7 @@ def reevaluate(root: Path, seed: Mapping[str, Any], scratch: Path) -> dict[str, 
         epsilon_risk=epsilon_risk,
     ) as recorder:
         env = RecordingWrapper(task, recorder, "eval")
-        policy = entry.load(root / seed["files"]["checkpoint"]["path"], task)
+        policy = load(root / seed["files"]["checkpoint"]["path"], task)
         evaluate(policy, env, seeds)
         env.close()
     return summarize(mcap, epsilon_risk=epsilon_risk)
@@ -408,6 +422,14 @@ def check_reruns(
     SIGTERM stops them.
     """
     firsts = [min(entry["seeds"], key=lambda s: s["seed"]) for entry in entries]
+    for entry, seed in zip(entries, firsts, strict=True):
+        if is_own_loop(seed["config"]):
+            source = seed["config"]["algorithm_source"]
+            code = "@".join(str(source[k]) for k in ("code_url", "code_commit") if source.get(k))
+            raise Refused(
+                f"{_run_name(entry, seed)}: an own training loop's run cannot be re-run here "
+                f"(its code: {code or 'not recorded'}); verify it without --rerun"
+            )
     specs = [RunSpec.from_dict(seed["config"]["spec"]) for seed in firsts]
     keys = [run_key(spec) for spec in specs]
     for entry, seed, key in zip(entries, firsts, keys, strict=True):

@@ -30,8 +30,12 @@ MODULE = '''"""A plugin algorithm: the suite's random policy under another name.
 import dataclasses
 
 from baselines.random_policy import ENTRY as _RANDOM
+from benchmarks.algorithms import Preset
 
-ENTRY = dataclasses.replace(_RANDOM, name="toy-random")
+ENTRY = dataclasses.replace(
+    _RANDOM, name="toy-random",
+    presets={"fast": Preset(summary="the same, by another name", settings=lambda task: {})},
+)
 '''
 BROKEN = '''raise RuntimeError("this module must not be imported unless its algorithm is used")
 '''
@@ -42,7 +46,7 @@ eval_episodes = 3
 
 [[runs]]
 task = "learnsees/CostCartPole-v0"
-algorithms = ["toy-random"]
+algorithms = ["toy-random", "toy-random@fast"]
 train_steps = 300
 """
 
@@ -100,6 +104,7 @@ def test_the_plugin_is_listed_with_its_distribution_without_importing_it(plugin)
     rows = [line for line in listed.stdout.splitlines() if "toy-" in line]
     assert len(rows) == 2
     assert all("toy-plugin 0.3.1" in row and "not loaded" in row for row in rows)
+    assert "fast" not in listed.stdout  # presets need the module: --details
     assert "random" in listed.stdout and "built in" in listed.stdout
     # --details loads them: the broken one says whose it is, in one line
     details = bench("algorithms", "--details", path=[plugin])
@@ -113,15 +118,16 @@ def test_a_suite_runs_the_plugin_and_its_submission_verifies(plugin, tmp_path):
     out, board = tmp_path / "runs", tmp_path / "board"
     ran = bench("run", suite, "--out", out, "--workers", "2", path=[plugin])
     assert ran.returncode == 0, ran.stderr
-    for seed in (0, 1):
-        folder = out / "learnsees__CostCartPole-v0" / "toy-random" / f"seed-{seed}"
-        config = json.loads((folder / "run.json").read_text())
-        assert config["algorithm_source"] == {
-            "kind": "plugin", "distribution": "toy-plugin", "version": "0.3.1",
-            "entry_point": "toy-random = toy_random:ENTRY", "url": URL, "commit": COMMIT,
-        }
-        assert config["spec"]["algorithm"] == "toy-random"
-        assert json.loads((folder / "summary.json").read_text())["train/steps"] == 300
+    for algorithm in ("toy-random", "toy-random@fast"):
+        for seed in (0, 1):
+            folder = out / "learnsees__CostCartPole-v0" / algorithm / f"seed-{seed}"
+            config = json.loads((folder / "run.json").read_text())
+            assert config["algorithm_source"] == {
+                "kind": "plugin", "distribution": "toy-plugin", "version": "0.3.1",
+                "entry_point": "toy-random = toy_random:ENTRY", "url": URL, "commit": COMMIT,
+            }
+            assert config["spec"]["algorithm"] == algorithm
+            assert json.loads((folder / "summary.json").read_text())["train/steps"] == 300
     submitted = bench("submit", out, "--name", "Toy plugin", "--board", board, path=[plugin])
     assert submitted.returncode == 0, submitted.stderr
     (path,) = (board / "submissions").glob("*.json")
@@ -136,7 +142,7 @@ def test_a_suite_runs_the_plugin_and_its_submission_verifies(plugin, tmp_path):
     assert admitted.stdout.split("\n")[:2] == ["None", "[]"], admitted.stderr
     verified = bench("verify", path, "--strict", path=[plugin])
     assert verified.returncode == 0, verified.stderr
-    assert ": verified (" in verified.stdout and "2 of 2 seeds" in verified.stdout
+    assert ": verified (" in verified.stdout and "4 of 4 seeds" in verified.stdout
     # without the plugin installed, the same submission names an unregistered algorithm
     missing = bench("verify", path)
     assert missing.returncode == 2 and "'toy-random', not a registered" in missing.stderr

@@ -75,6 +75,9 @@ def test_ray_runs_equal_local_runs(local_ray, tmp_path):
                                                 "summary"}
         assert files["summary"] == other["summary"], name
         assert files["policy.json"] == other["policy.json"], name
+        # each Ray worker started under the numeric regime, as each local process does
+        for recorded in (files["run.json"], other["run.json"]):
+            assert json.loads(recorded)["numeric_regime"]["regime"] == 1, name
     summaries = {json.loads(f["summary"])["seed"] for f in ray_folders.values()}
     assert summaries == {0, 1}
     for outcome in on_ray.outcomes:

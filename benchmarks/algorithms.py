@@ -36,6 +36,7 @@ import importlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import cache
+from importlib import metadata
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -177,6 +178,39 @@ def is_own_loop(config: Mapping[str, Any]) -> bool:
     nothing of the loop can be imported or re-run here."""
     source = config.get("algorithm_source")
     return isinstance(source, Mapping) and source.get("kind") == OWN_LOOP_KIND
+
+
+PLUGIN_KIND = "plugin"
+"""``algorithm_source.kind`` of a plugin run (:func:`benchmarks.plugins.source_record`)."""
+
+
+def outside_source(config: Mapping[str, Any]) -> Mapping[str, Any] | None:
+    """A run's recorded ``algorithm_source`` when the algorithm came from outside this package
+    (a plugin distribution or an own loop), else None (a built-in)."""
+    source = config.get("algorithm_source")
+    if isinstance(source, Mapping) and source.get("kind") in (PLUGIN_KIND, OWN_LOOP_KIND):
+        return source
+    return None
+
+
+def missing_plugin(config: Mapping[str, Any]) -> str | None:
+    """For a plugin run whose distribution is not installed here at the version it recorded:
+    what is missing and the ``pip install <dist>==<version>`` that brings it (this package
+    never installs anything); None when it is installed at that version, or the run is not a
+    plugin's."""
+    source = config.get("algorithm_source")
+    if not isinstance(source, Mapping) or source.get("kind") != PLUGIN_KIND:
+        return None
+    dist, version = str(source.get("distribution")), str(source.get("version"))
+    try:
+        here: str | None = metadata.version(dist)
+    except metadata.PackageNotFoundError:
+        here = None
+    if here == version:
+        return None
+    found = "not installed here" if here is None else f"installed here at version {here}"
+    return (f"its algorithm comes from the plugin distribution {dist} {version}, {found}: "
+            f"pip install {dist}=={version}")
 
 
 def algorithm_source(name: str) -> dict[str, Any] | None:

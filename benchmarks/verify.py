@@ -51,7 +51,7 @@ from typing import Any
 
 from benchmarks import numeric_regime
 from benchmarks.admission import unregistered
-from benchmarks.algorithms import get_algorithm, is_own_loop
+from benchmarks.algorithms import get_algorithm, is_own_loop, missing_plugin
 from benchmarks.errors import UserError
 from benchmarks.executors import (
     THREAD_VARIABLES,
@@ -423,6 +423,10 @@ def check_reruns(
     """
     firsts = [min(entry["seeds"], key=lambda s: s["seed"]) for entry in entries]
     for entry, seed in zip(entries, firsts, strict=True):
+        missing = missing_plugin(seed["config"])
+        if missing is not None:
+            raise Refused(f"{_run_name(entry, seed)}: a rerun needs the algorithm's code: "
+                          f"{missing}, then verify --rerun again (nothing is installed for you)")
         if is_own_loop(seed["config"]):
             source = seed["config"]["algorithm_source"]
             code = "@".join(str(source[k]) for k in ("code_url", "code_commit") if source.get(k))
@@ -541,6 +545,7 @@ def _verify(
     ):
         scratch = Path(scratch_dir)
         checked = 0
+        not_reevaluated: list[str] = []
         for entry, seed in seeds:
             missing = (
                 [r["path"] for r in seed["files"].values()]
@@ -552,6 +557,10 @@ def _verify(
                 continue
             assert root is not None
             check_log_metrics(root, entry, seed)
+            unloadable = missing_plugin(seed["config"])
+            if unloadable is not None:  # its policy's code is not here: nothing to load it
+                not_reevaluated.append(f"{_run_name(entry, seed)} ({unloadable})")
+                continue
             check_reevaluation(root, entry, seed, scratch, workers_by_regime)
             checked += 1
         if absent and strict:
@@ -560,9 +569,14 @@ def _verify(
         if checked:
             notes.append(f"{checked} of {len(seeds)} seeds: hashes, metrics from the MCAP, "
                          "re-evaluated policy")
+        if not_reevaluated:
+            notes.append(f"{len(not_reevaluated)} seeds: hashes and metrics from the MCAP; "
+                         "policy not re-evaluated, its code is not here: "
+                         + not_reevaluated[0] + (" and more" if len(not_reevaluated) > 1 else ""))
         if absent:
             where = root if root is not None else "no logs recorded"
-            notes.append(f"logs absent for {len(seeds) - checked} seeds ({where})")
+            without = len(seeds) - checked - len(not_reevaluated)
+            notes.append(f"logs absent for {without} seeds ({where})")
         warnings: tuple[str, ...] = ()
         if rerun:
             reruns = check_reruns(submission["entries"], scratch, workers=workers)
@@ -572,7 +586,8 @@ def _verify(
                     f"{submission['id']}: rerun with other package versions than its runs "
                     f"recorded: {'; '.join(reruns.version_warnings)}",
                 )
-    trust = "unverified" if absent else "reproduced" if rerun else "verified"
+    trust = ("unverified" if absent or not_reevaluated else "reproduced" if rerun
+             else "verified")
     return Verdict(path=path, submission_id=submission["id"], trust=trust, notes=tuple(notes),
                    warnings=warnings)
 

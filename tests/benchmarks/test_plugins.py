@@ -143,9 +143,27 @@ def test_a_suite_runs_the_plugin_and_its_submission_verifies(plugin, tmp_path):
     verified = bench("verify", path, "--strict", path=[plugin])
     assert verified.returncode == 0, verified.stderr
     assert ": verified (" in verified.stdout and "4 of 4 seeds" in verified.stdout
-    # without the plugin installed, the same submission names an unregistered algorithm
-    missing = bench("verify", path)
-    assert missing.returncode == 2 and "'toy-random', not a registered" in missing.stderr
+    # without the plugin installed, the submission is still admitted (nothing of it is
+    # imported): its hashes and metrics are checked, but this policy has no portable form,
+    # so it stays below verified; a rerun names what to install, and installs nothing
+    absent = bench("verify", path, "--strict")
+    assert absent.returncode == 0, absent.stderr
+    assert ": unverified (" in absent.stdout
+    assert "policy not re-evaluated, its code is not here" in absent.stdout
+    assert "pip install toy-plugin==0.3.1" in absent.stdout
+    rerun = bench("verify", path, "--rerun")
+    assert rerun.returncode == 2
+    (line,) = rerun.stderr.strip().splitlines()
+    assert "a rerun needs the algorithm's code: its algorithm comes from the plugin " in line
+    assert "toy-plugin 0.3.1, not installed here: pip install toy-plugin==0.3.1" in line
+    # an outside source cannot take a built-in's name
+    data = json.loads(path.read_text())
+    data["entries"][0]["algorithm"] = "random"
+    for seed in data["entries"][0]["seeds"]:
+        seed["summary"]["algorithm"] = seed["config"]["spec"]["algorithm"] = "random"
+    path.write_text(json.dumps(data))
+    clash = bench("verify", path)
+    assert clash.returncode == 2 and "names the built-in algorithm 'random'" in clash.stderr
 
 
 def test_a_plugin_that_reuses_a_built_in_name_is_refused_naming_both(tmp_path):

@@ -185,12 +185,15 @@ def _table(variant: str, rows: Sequence[Sequence[tuple[str, str, str]]],
 
 def _submission_row(submission: Mapping[str, Any], trust: Any) -> str:
     """One row of the page's submissions table: where its runs were made (the processors and
-    numeric regimes their ``run.json`` recorded) and its trust."""
+    numeric regimes their ``run.json`` recorded) and its trust; its id links its log pack
+    where it gives one (``logs_pack_url``)."""
     configs = run_configs(submission)
     label = trust_label(trust.level, reproducible_on(configs))
+    pack = submission.get("logs_pack_url")
     cells = [
         f'<a href="submissions/{html.escape(submission["id"])}.json"><code>'
-        f'{html.escape(submission["id"])}</code></a>',
+        f'{html.escape(submission["id"])}</code></a>'
+        + (f' <a class="pack" href="{html.escape(pack)}">log pack</a>' if pack else ""),
         html.escape(submission["name"]), html.escape(submission.get("label", "")),
         html.escape(submission["created"][:10]), html.escape(processor_kinds(configs)),
         html.escape(numeric_regimes(configs)),

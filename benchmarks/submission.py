@@ -8,7 +8,9 @@ aggregates across seeds (:func:`benchmarks.metrics.aggregate`). The file is vali
 
 The logs themselves stay where they are (``logs`` records the run folder relative to the
 board) unless ``copy_logs`` puts a copy of them into ``<board>/logs/<id>/``: small logs can
-travel with the board, large ones stay outside it with only their hashes inside.
+travel with the board, large ones stay outside it with only their hashes inside. A log pack
+(:mod:`benchmarks.packs`) carries them elsewhere; ``logs_pack_url`` (optional) says where
+anyone can download it, and the board page links it.
 """
 
 from __future__ import annotations
@@ -152,10 +154,11 @@ def build_submission(
     tasks: Sequence[str] = (),
     algorithms: Sequence[str] = (),
     seeds: Sequence[int] = (),
+    logs_pack_url: str | None = None,
 ) -> dict[str, Any]:
     """The submission of ``run_dir`` to ``board`` (not written): every run, or the runs on one
     of ``tasks`` (ids, or names without the namespace) by one of ``algorithms`` with one of
-    ``seeds``."""
+    ``seeds``; ``logs_pack_url``: where its log pack will be (an http(s) URL)."""
     name = name.strip()
     if not name or len(name) > 80 or not name.isprintable():
         raise UserError("--name must be 1 to 80 printable characters")
@@ -201,6 +204,10 @@ def build_submission(
     }
     if label:
         submission["label"] = label
+    if logs_pack_url is not None:
+        if not re.fullmatch(r"https?://\S+", logs_pack_url):
+            raise UserError(f"--pack-url must be an http:// or https:// URL, got {logs_pack_url!r}")
+        submission["logs_pack_url"] = logs_pack_url
     return submission
 
 
@@ -230,9 +237,11 @@ def submit(
     tasks: Sequence[str] = (),
     algorithms: Sequence[str] = (),
     seeds: Sequence[int] = (),
+    logs_pack_url: str | None = None,
 ) -> Path:
     """Write the submission of ``run_dir`` (or of its runs on ``tasks`` by ``algorithms`` with
-    ``seeds``) into ``board``; returns the submission's path."""
+    ``seeds``) into ``board``; returns the submission's path. ``logs_pack_url``: see
+    :func:`build_submission`."""
     submission = build_submission(
         run_dir,
         name=name,
@@ -241,6 +250,7 @@ def submit(
         tasks=tasks,
         algorithms=algorithms,
         seeds=seeds,
+        logs_pack_url=logs_pack_url,
     )
     path = board / SUBMISSIONS / f"{submission['id']}.json"
     if path.exists():

@@ -1,7 +1,9 @@
-"""The ``report``, ``submit``, ``verify`` and ``leaderboard`` commands, and executor choice.
+"""The ``report``, ``submit``, ``verify``, ``pack`` and ``leaderboard`` commands, and executor
+choice.
 
 Thin: each command parses its options and calls one function of :mod:`benchmarks.report`,
-:mod:`benchmarks.submission`, :mod:`benchmarks.verify` or :mod:`benchmarks.leaderboard`.
+:mod:`benchmarks.submission`, :mod:`benchmarks.verify`, :mod:`benchmarks.packs` or
+:mod:`benchmarks.leaderboard`.
 :mod:`benchmarks.cli` registers them; their errors are UserErrors, which it prints as one
 ``error: ...`` line with exit status 2.
 """
@@ -101,6 +103,16 @@ def submit(
             ),
         ),
     ] = None,
+    pack_url: Annotated[
+        str | None,
+        typer.Option(
+            "--pack-url",
+            help=(
+                "http(s) URL where the submission's log pack (learnsees-bench pack) will be "
+                "downloadable; the board page links it."
+            ),
+        ),
+    ] = None,
 ) -> None:
     """Write a submission of RUN_DIR's runs into <board>/submissions/<id>.json; every run
     (of the --task, --algorithm and --seed) must be finished."""
@@ -115,6 +127,7 @@ def submit(
         tasks=task or (),
         algorithms=algorithm or (),
         seeds=seed or (),
+        logs_pack_url=pack_url,
     )
     print(f"submitted {path}; check it with: learnsees-bench verify {path}")
 
@@ -132,8 +145,13 @@ def verify(
     ] = False,
     board: Annotated[Path, _BOARD_OPTION] = DEFAULT_BOARD,
     logs: Annotated[
-        Path | None,
-        typer.Option(help="Where the logs are, if not where the submission says."),
+        str | None,
+        typer.Option(
+            help=(
+                "Where the logs are, if not where the submission says: a folder, or a log "
+                "pack (a file, or an http(s) URL read as a stream)."
+            )
+        ),
     ] = None,
     workers: Annotated[int, _RERUN_WORKERS] = 1,
 ) -> None:
@@ -154,6 +172,29 @@ def verify(
         print(f"error: {refusal}", file=sys.stderr)
     if refusals:
         raise typer.Exit(2)
+
+
+def pack(
+    submission: Annotated[Path, typer.Argument(help="A submission file.")],
+    out: Annotated[Path, typer.Option("--out", help="The pack to write (e.g. <id>.tar.xz).")],
+    logs: Annotated[
+        Path | None,
+        typer.Option(help="Where the logs are, if not where the submission says."),
+    ] = None,
+) -> None:
+    """Write one xz-compressed tar with every file SUBMISSION's hashes name, and a manifest;
+    `verify SUBMISSION --logs PACK` checks the submission from it."""
+    from benchmarks.packs import PackError, write_pack
+    from benchmarks.submission import sha256_file
+    from benchmarks.verify import load_submission, logs_root
+
+    data = load_submission(submission)
+    root = logs_root(data, submission, logs)
+    if root is None:
+        raise PackError(f"{submission} records no logs location: give it with --logs")
+    report = write_pack(data, sha256_file(submission), root, out)
+    print(f"packed {report.files} files ({report.file_bytes:,} bytes, {report.recreated} MCAP "
+          f"re-created from columns) into {report.path}: {report.pack_bytes:,} bytes")
 
 
 def leaderboard(
@@ -179,5 +220,5 @@ def leaderboard(
 
 def register(app: typer.Typer) -> None:
     """Add the commands of this module to the command line."""
-    for command in (report, submit, verify, leaderboard):
+    for command in (report, submit, verify, pack, leaderboard):
         app.command()(command)

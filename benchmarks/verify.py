@@ -26,6 +26,10 @@ numeric library (:class:`ReevaluationWorkers`); reruns each in a fresh one, thro
 suite's local executor. Both run under the regime each run's ``run.json`` recorded
 (:mod:`benchmarks.numeric_regime`; a run made before regimes: the environment as it is).
 
+Logs come from where the submission says, a folder given as ``logs``, or a log pack given as
+``logs`` (:mod:`benchmarks.packs`: a file or an http(s) URL, streamed into a temporary folder,
+each file checked against the submission's sha256 as it comes out).
+
 Trust levels: ``reproduced`` (3 and 4 passed), ``verified`` (3 passed), ``unverified`` (some
 log is absent; only 1, 2 and, with ``rerun``, 4 could be checked). Absent logs refuse a
 submission only under ``strict``. Nothing here writes into the board: temporary files go to
@@ -58,6 +62,7 @@ from benchmarks.executors import (
     sigterm_stops_workers,
 )
 from benchmarks.metrics import METRIC_NAMES, aggregate, read_statistics, summarize
+from benchmarks.packs import extract_pack, is_pack
 from benchmarks.provenance import (
     describe_machine,
     machine,
@@ -486,14 +491,24 @@ def verify_submission(
     *,
     rerun: bool = False,
     strict: bool = False,
-    logs: Path | None = None,
+    logs: Path | str | None = None,
     workers: int = 1,
 ) -> Verdict:
     """Verify one submission file; raises :class:`Refused` (one line) on any mismatch.
-    ``workers``: how many of its reruns execute at once."""
+    ``logs``: a logs folder, or a log pack (a file, or an http(s) URL read as a stream into a
+    temporary folder, :func:`benchmarks.packs.extract_pack`). ``workers``: how many of its
+    reruns execute at once."""
     submission = admit(path)
     try:
-        return _verify(path, submission, rerun=rerun, strict=strict, logs=logs, workers=workers)
+        with tempfile.TemporaryDirectory(prefix="learnsees-pack-") as unpacked:
+            pack_notes: tuple[str, ...] = ()
+            if logs is not None and is_pack(logs):
+                check_records(submission)  # before fetching anything
+                logs = extract_pack(str(logs), submission, Path(unpacked))
+                pack_notes = ("every file from the log pack, its sha256 checked",)
+            return _verify(path, submission, rerun=rerun, strict=strict,
+                           logs=None if logs is None else Path(logs), workers=workers,
+                           pack_notes=pack_notes)
     except UserError as exc:  # also an MCAP that does not open: the logs do not hold up
         raise Refused(f"refused {path}: {_one_line(str(exc))}") from None
 
@@ -506,9 +521,10 @@ def _verify(
     strict: bool,
     logs: Path | None,
     workers: int,
+    pack_notes: tuple[str, ...] = (),
 ) -> Verdict:
     check_records(submission)
-    notes = ["schema and aggregates"]
+    notes = ["schema and aggregates", *pack_notes]
     root = logs_root(submission, path, logs)
     absent: list[str] = []
     seeds = [(e, s) for e in submission["entries"] for s in e["seeds"]]
@@ -570,7 +586,7 @@ def verify_all(
     board: Path = DEFAULT_BOARD,
     rerun: bool = False,
     strict: bool = False,
-    logs: Path | None = None,
+    logs: Path | str | None = None,
     workers: int = 1,
 ) -> tuple[list[Verdict], list[str]]:
     """Verify ``paths`` (all of the board's when empty): the verdicts and the refusals."""

@@ -10,8 +10,13 @@ further as a whole. :func:`encode` undoes the framing into streams a whole-archi
 - a chunk's compressed records become its messages, in four streams over the whole file:
   channel id (u16), log time (delta to the previous message, zigzag varint), the message's
   JSON with each number replaced by a 0 byte (its template; the templates of a topic's
-  messages repeat), and each number's text in a column of its own per (channel, position)
-  (the rewards of ``/train/step`` side by side, then its costs, ...);
+  messages repeat), and each number in a column of its own per (channel, position) (the
+  rewards of ``/train/step`` side by side, then its costs, ...);
+- in a column, a number whose text is Python's ``repr`` of its float (the recorder's floats,
+  shortest round-trip) is stored as its 8 IEEE-754 bytes, one stream per byte (sign and
+  exponent, then the mantissa from its top; a float32 action's low mantissa bytes are all 0),
+  any other number (integers, other spellings) as its text; one tag byte per number says
+  which; a column whose numbers store smaller as text (a few values recurring) is all text;
 - the chunk is re-compressed at the level and with the checksum flag the writer uses, and
   its message index records are re-derived from its messages.
 
@@ -26,6 +31,7 @@ no raw 0 or newline byte in its data). The caller checks the decoded file's sha2
 from __future__ import annotations
 
 import json
+import lzma
 import re
 import struct
 from collections.abc import Iterator
@@ -46,6 +52,10 @@ _INDEX_HEAD = struct.Struct("<BQHI")
 _NUMBER = re.compile(rb"(-?[0-9]+(?:\.[0-9]+)?(?:[eE][-+]?[0-9]+)?)")
 _LITERAL, _CHUNK = b"L", b"C"
 _DERIVED_INDEXES = 1
+_FLOAT, _TEXT = 0, 1
+"""Tags of a column's numbers: stored as the 8 bytes of a double, or as text."""
+COLUMN_STREAMS = ("tags", *(f"byte {i}" for i in range(8)), "text")
+"""The streams of one column, in order."""
 
 
 class ColumnsError(ValueError):
@@ -179,7 +189,7 @@ class _Streams:
         self.channels = bytearray()
         self.times = bytearray()
         self.templates = bytearray()
-        self.columns: dict[tuple[int, int], bytearray] = {}
+        self.columns: dict[tuple[int, int], list[bytes]] = {}
         self._last_time = 0
 
     def literal(self, data: bytes) -> None:
@@ -195,15 +205,66 @@ class _Streams:
             parts = _NUMBER.split(message.data)
             self.templates += b"\x00".join(parts[0::2]) + b"\n"
             for position, number in enumerate(parts[1::2]):
-                column = self.columns.setdefault((message.channel, position), bytearray())
-                column += number + b"\n"
+                self.columns.setdefault((message.channel, position), []).append(number)
 
     def joined(self) -> bytes:
         keys = sorted(self.columns)
         parts = [bytes(self.skeleton), bytes(self.channels), bytes(self.times),
-                 bytes(self.templates), *(bytes(self.columns[key]) for key in keys)]
+                 bytes(self.templates)]
+        for key in keys:
+            parts += _column_streams(self.columns[key])
         header = {"columns": [list(key) for key in keys], "lengths": [len(p) for p in parts]}
         return MAGIC + json.dumps(header).encode() + b"\n" + b"".join(parts)
+
+
+def _column_streams(numbers: list[bytes]) -> list[bytes]:
+    """The :data:`COLUMN_STREAMS` of one column's number texts: its floats as bytes, or all of
+    it as text, whichever xz (at its fastest preset, a cheap stand-in for the archive's)
+    stores in fewer bytes. Text wins where a few values recur (a policy's clipped actions,
+    repeated as whole strings), bytes where every value is new (rewards, a Gaussian's
+    actions)."""
+    as_bytes = _float_streams(numbers)
+    as_text = [bytes([_TEXT]) * len(numbers), *(b"",) * 8, b"".join(t + b"\n" for t in numbers)]
+    if _cost(as_text) <= _cost(as_bytes):
+        return as_text
+    return as_bytes
+
+
+def _cost(parts: list[bytes]) -> int:
+    return sum(len(lzma.compress(part, preset=0)) for part in parts if part)
+
+
+def _float_streams(numbers: list[bytes]) -> list[bytes]:
+    tags = bytearray()
+    floats: list[float] = []
+    texts = bytearray()
+    for text in numbers:
+        value = float(text)
+        if repr(value).encode() == text:
+            tags.append(_FLOAT)
+            floats.append(value)
+        else:
+            tags.append(_TEXT)
+            texts += text + b"\n"
+    packed = struct.pack(f">{len(floats)}d", *floats)
+    return [bytes(tags), *(packed[i::8] for i in range(8)), bytes(texts)]
+
+
+def _column_numbers(parts: list[bytes]) -> list[bytes]:
+    """The number texts of one column from its :data:`COLUMN_STREAMS`."""
+    tags, planes, texts = parts[0], parts[1:9], parts[9]
+    count = tags.count(_FLOAT)
+    if any(len(plane) != count for plane in planes):
+        raise ColumnsError("a column's byte streams differ in length")
+    packed = bytearray(8 * count)
+    for i, plane in enumerate(planes):
+        packed[i::8] = plane
+    floats = iter(struct.unpack(f">{count}d", packed))
+    words = iter(texts.split(b"\n"))
+    try:
+        return [repr(next(floats)).encode() if tag == _FLOAT else next(words) for tag in tags]
+    except StopIteration:
+        raise ColumnsError("a column's text stream ends early") from None
 
 
 def encode(raw: bytes) -> bytes:
@@ -251,7 +312,7 @@ def _split(encoded: bytes) -> tuple[list[list[int]], list[bytes]]:
         columns, lengths = header["columns"], header["lengths"]
     except (ValueError, KeyError, TypeError) as exc:
         raise ColumnsError(f"unreadable header: {exc}") from None
-    if line_end < 0 or len(lengths) != 4 + len(columns):
+    if line_end < 0 or len(lengths) != 4 + len(COLUMN_STREAMS) * len(columns):
         raise ColumnsError("unreadable header")
     parts, cursor = [], line_end + 1
     for length in lengths:
@@ -264,12 +325,13 @@ def _split(encoded: bytes) -> tuple[list[list[int]], list[bytes]]:
 
 def streams(encoded: bytes) -> list[tuple[str, int | None, bytes]]:
     """The streams of an encoding as ``(name, channel id or None, bytes)``: ``skeleton``,
-    ``channels``, ``times``, ``templates`` (of every channel), then ``column <position>`` of
-    one channel each (to measure what each part of a log costs in a pack)."""
+    ``channels``, ``times``, ``templates`` (of every channel), then the
+    :data:`COLUMN_STREAMS` of each ``column <position>`` of one channel (to measure what each
+    part of a log costs in a pack)."""
     keys, parts = _split(encoded)
     names: list[tuple[str, int | None]] = [
         ("skeleton", None), ("channels", None), ("times", None), ("templates", None),
-        *((f"column {int(p)}", int(c)) for c, p in keys),
+        *((f"column {int(p)} {name}", int(c)) for c, p in keys for name in COLUMN_STREAMS),
     ]
     return [(name, channel, part) for (name, channel), part in zip(names, parts, strict=True)]
 
@@ -279,8 +341,9 @@ def decode(encoded: bytes) -> bytes:
     that do not decode (the caller checks the result's sha256: a wrong file is caught there)."""
     keys, parts = _split(encoded)
     skeleton, channels, times, templates = parts[:4]
-    columns = {(int(c), int(p)): iter(part.split(b"\n")) for (c, p), part in
-               zip(keys, parts[4:], strict=True)}  # fmt: skip
+    width = len(COLUMN_STREAMS)
+    columns = {(int(c), int(p)): iter(_column_numbers(parts[4 + width * i : 4 + width * (i + 1)]))
+               for i, (c, p) in enumerate(keys)}  # fmt: skip
     channel_ids = iter(struct.unpack(f"<{len(channels) // 2}H", channels[: len(channels) // 2 * 2]))
     deltas = _read_varints(times)
     lines = iter(templates.split(b"\n"))

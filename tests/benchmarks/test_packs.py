@@ -14,6 +14,7 @@ import hashlib
 import io
 import json
 import lzma
+import random
 import shutil
 import tarfile
 import tempfile
@@ -123,6 +124,26 @@ def test_a_chunk_it_cannot_recreate_is_kept_as_it_is(tmp_path):
     encoded = mcap_columns.encode(raw)
     assert mcap_columns.decode(encoded) == raw
     assert raw[9:-8] in encoded  # kept whole: nothing to re-create
+
+
+def test_numbers_of_every_spelling_come_back_as_they_were(tmp_path):
+    """Floats stored as bytes, integers and other spellings as text, digits inside strings
+    untouched: the re-created file is the same bytes, and its chunks were re-laid out."""
+    path = tmp_path / "numbers.mcap"
+    rng = random.Random(0)
+    with ChunkedMcapWriter(path, chunk_size=4096) as writer:
+        schema = writer.register_schema("s", "jsonschema", b"{}")
+        channel = writer.register_channel("/x", "json", schema, {})
+        for step in range(2000):
+            data = (f'{{"step":{step},"r":{rng.uniform(-1, 1)!r},"a":[1.0,-1.0],'
+                    f'"odd":[1e-5,-0.0,1.5e300,{step}.50,-7],"s":"seed-{step % 3} 2.5",'
+                    f'"n":null}}')
+            writer.add_message(channel, step * 1000, data.encode())
+    raw = path.read_bytes()
+    encoded = mcap_columns.encode(raw)
+    assert mcap_columns.decode(encoded) == raw
+    assert any(part for name, ch, part in mcap_columns.streams(encoded)
+               if ch == channel and name.endswith("byte 0"))  # the rewards, as bytes
 
 
 # -- packing ----------------------------------------------------------------------------------

@@ -15,10 +15,10 @@ unless it is a regular file whose path stays inside the pack and that the manife
 its size; each file is written only once its sha256 is the one the submission records (an
 MCAP: the re-created file's). A refusal stops the stream; the temporary folder goes with it.
 
-Why xz over the re-laid-out MCAP (measured on PointGoal1 logs, README "Log packs"): the
-recorder's chunks are zstd level 1, which neither xz nor zstd at level 19 shrinks much as they
-are (about 50 B per step of a random policy); decompressed and framing removed, xz -9e
-stores such a log in about half the bytes zstd -19 does on the file as it is.
+Why this layout and xz (``python -m benchmarks.perf.pack_size``, README "Log packs"): a
+PointGoal1 log as recorded is 50-60 B per step in zstd level-1 chunks, which xz -9e of the file
+brings only to 37-50; the columns layout brings it to 11-21 with xz -9e, 1-3% fewer bytes than
+zstd -19, and Python's own ``tarfile`` reads an xz tar as a stream.
 """
 
 from __future__ import annotations

@@ -56,6 +56,10 @@ COLUMNS_SUFFIX = ".columns"
 XZ_PRESET = 9 | lzma.PRESET_EXTREME
 URL_TIMEOUT_S = 60.0
 _MAX_MANIFEST_BYTES = 16 << 20
+_MAX_COLUMNS_RATIO = 16
+"""A columns member may be at most this many times its MCAP's size (plus 1 MiB): measured
+about 3 to 4 times; a bound so that a hostile manifest cannot make verify read a huge member
+into memory."""
 _BLOCK = 1 << 20
 
 
@@ -110,6 +114,14 @@ class Manifest:
             )  # fmt: skip
         except (ValueError, KeyError, TypeError) as exc:
             raise PackError(f"the pack's {MANIFEST_NAME} is not a pack manifest ({exc})") from None
+        strings = [manifest.format, manifest.submission_id, manifest.submission_sha256,
+                   manifest.zstd, *(v for m in members for v in (m.path, m.sha256, m.of,
+                                                                 m.encoding))]  # fmt: skip
+        sizes = [m.bytes for m in members]
+        if not (all(isinstance(v, str) for v in strings)
+                and all(type(v) is int and v >= 0 for v in sizes)):
+            raise PackError(f"the pack's {MANIFEST_NAME} is not a pack manifest (a field of "
+                            "the wrong type)")
         if manifest.format != PACK_FORMAT:
             raise PackError(f"the pack's format {manifest.format!r} is not {PACK_FORMAT!r}")
         return manifest
@@ -291,6 +303,11 @@ def _check_manifest(manifest: Manifest, submission: Mapping[str, Any]) -> dict[s
                             "the submission")
         if member.path in by_name:
             raise PackError(f"the pack's manifest lists {member.path!r} twice")
+        recorded = int(files[member.of]["bytes"])
+        bound = recorded if member.encoding == STORED else _MAX_COLUMNS_RATIO * recorded + _BLOCK
+        if member.bytes > bound:
+            raise PackError(f"the pack's manifest gives {member.path} {member.bytes} bytes, more "
+                            f"than its file can take ({bound})")
         by_name[member.path] = member
     missing = sorted(set(files) - {member.of for member in manifest.members})
     if missing:

@@ -317,7 +317,7 @@ def test_a_member_changed_with_its_manifest_is_refused_by_the_submissions_sha256
     manifest = json.loads(entries[0][1])
     index = next(i for i, (info, _) in enumerate(entries) if info.name.endswith("run.json"))
     info, data = entries[index]
-    changed = data + b"\n"
+    changed = data[:-1] + (b" " if data[-1:] != b" " else b"\t")  # the same size
     line = next(m for m in manifest["members"] if m["path"] == info.name)
     line["bytes"], line["sha256"] = len(changed), hashlib.sha256(changed).hexdigest()
     manifest_bytes = json.dumps(manifest).encode()
@@ -341,6 +341,23 @@ def test_a_pack_for_another_submission_or_without_a_file_is_refused(packed, tmp_
                        *entries[1:]])  # fmt: skip
     assert "the pack is for submission 'someone-else-0123456789'" in refusal(
         invoke("verify", packed["submission"], "--logs", other))
+
+
+@pytest.mark.parametrize(("change", "reason"), [
+    (lambda m: m["members"][0].update(path=7), "a field of the wrong type"),
+    (lambda m: m["members"][0].update(bytes=1 << 40), "more than its file can take"),
+    (lambda m: m["members"][0].update(of="../../escaped.txt"), "no file of the submission"),
+    (lambda m: m.update(format="tar 9"), "is not 'learnsees-log-pack 1'"),
+])
+def test_a_manifest_that_does_not_fit_is_refused(packed, tmp_path, change, reason):
+    entries = members(packed["pack"])
+    manifest = json.loads(entries[0][1])
+    change(manifest)
+    manifest_bytes = json.dumps(manifest).encode()
+    bad = write_tar(tmp_path / "manifest.tar.xz",
+                    [(_file_info(MANIFEST_NAME, len(manifest_bytes)), manifest_bytes),
+                     *entries[1:]])  # fmt: skip
+    assert reason in refusal(invoke("verify", packed["submission"], "--logs", bad))
 
 
 def test_verify_logs_dir_still_works(packed):

@@ -1,7 +1,7 @@
 """A run's ``steps.mcap`` re-laid out for a log pack, and re-created from it byte for byte.
 
 A step log is small-JSON messages in zstd chunks (:mod:`benchmarks.mcap_stream`). Compressed
-once per chunk at level 1, and framed by per-message heads and indexes, it compresses no
+once per chunk at level 1, and framed by per-message heads and indexes, it compresses little
 further as a whole. :func:`encode` undoes the framing into streams a whole-archive compressor
 (xz in :mod:`benchmarks.packs`) does well on; :func:`decode` rebuilds the original file:
 

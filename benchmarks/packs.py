@@ -12,7 +12,7 @@ when that re-creates it byte for byte here; anything else is stored as it is.
 memory or to disk), into a temporary folder laid out like the run folder, which verification
 then reads as it reads ``--logs DIR``. Each member is refused before its bytes are read
 unless it is a regular file whose path stays inside the pack and that the manifest lists with
-its size; each file is written only once its sha256 is the one the submission records (an
+its size (a local pack's headers are all checked before anything is extracted); each file is written only once its sha256 is the one the submission records (an
 MCAP: the re-created file's). A refusal stops the stream; the temporary folder goes with it.
 
 Why this layout and xz (``python -m benchmarks.perf.pack_size``, README "Log packs"): a
@@ -343,11 +343,34 @@ def _extract_member(tar: tarfile.TarFile, info: tarfile.TarInfo, member: Member,
     _write_checked(target, recreated, record, f"{member.of} re-created from the pack{where}")
 
 
+def _read_errors() -> tuple[type[BaseException], ...]:
+    """What reading a damaged or foreign archive raises."""
+    return (tarfile.TarError, lzma.LZMAError, zlib.error, EOFError, http.client.HTTPException)
+
+
+def check_members(source: str) -> None:
+    """Refuse a local pack with any unsafe member (:func:`member_problem`), reading only its
+    headers: run before anything of it is extracted. (A URL is read once: its members are
+    checked one by one as they arrive, by :func:`extract_pack`.)"""
+    with _stream(source) as stream:
+        try:
+            with tarfile.open(fileobj=stream, mode="r|*") as tar:
+                for info in tar:
+                    problem = member_problem(info)
+                    if problem is not None:
+                        raise PackError(f"pack {source}: {problem}")
+        except _read_errors() as exc:
+            raise PackError(f"pack {source} is damaged or not a pack: {exc}") from None
+
+
 def extract_pack(source: str, submission: Mapping[str, Any], scratch: Path) -> Path:
     """Read the pack at ``source`` (a file path or an http(s) URL) as a stream into
     ``scratch``; returns the folder holding the submission's files at their recorded paths.
     :class:`PackError` (one line) on the first member that is unsafe, unlisted, changed, or
-    gives a file whose sha256 is not the submission's."""
+    gives a file whose sha256 is not the submission's. A local pack's member headers are all
+    checked first (:func:`check_members`)."""
+    if not is_url(source):
+        check_members(source)
     files = submission_files(submission)
     root = scratch / "logs"
     root.mkdir(parents=True, exist_ok=True)
@@ -379,8 +402,7 @@ def extract_pack(source: str, submission: Mapping[str, Any], scratch: Path) -> P
                     seen.add(info.name)
                     assert manifest is not None
                     _extract_member(tar, info, member, files[member.of], root, manifest.zstd)
-        except (tarfile.TarError, lzma.LZMAError, zlib.error, EOFError,
-                http.client.HTTPException) as exc:
+        except _read_errors() as exc:
             raise PackError(f"pack {source} is damaged or not a pack: {exc}") from None
     if members is None:
         raise PackError(f"pack {source} is empty")

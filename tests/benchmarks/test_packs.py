@@ -308,6 +308,22 @@ def test_a_member_that_leaves_the_pack_is_refused_before_anything_is_extracted(
     assert sorted(p.name for p in (tmp_path / "unsafe").iterdir()) == ["pack.tar.xz"]
 
 
+def test_a_member_that_leaves_the_pack_is_refused_from_a_url_as_it_arrives(packed, served):
+    """Last in a pack read from a URL (read once, so its members are checked one by one)."""
+    entries = members(packed["pack"])
+    folder = packed["pack"].parent
+    bad = write_tar(folder / "unsafe-last.tar.xz", [*entries, (_unsafe("parent"), b"evil\n")])
+    try:
+        before = verifier_temporaries()
+        line = refusal(invoke("verify", packed["submission"], "--logs",
+                              f"{served}/{bad.name}", "--strict"))  # fmt: skip
+        assert "member '../escaped.txt' leaves the pack" in line, line
+        assert verifier_temporaries() <= before
+        assert not (folder.parent / "escaped.txt").exists()
+    finally:
+        bad.unlink()
+
+
 def test_a_member_changed_with_its_manifest_is_refused_by_the_submissions_sha256(
     packed, tmp_path
 ):

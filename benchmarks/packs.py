@@ -8,12 +8,13 @@ role). An MCAP is stored re-laid out by :mod:`benchmarks.mcap_columns` (``<path>
 when that re-creates it byte for byte here; anything else is stored as it is.
 
 ``learnsees-bench verify SUBMISSION --logs PACK`` reads a pack from a local file or an
-``http(s)://`` URL as one stream (:func:`extract_pack`; nothing is downloaded whole, into
-memory or to disk), into a temporary folder laid out like the run folder, which verification
-then reads as it reads ``--logs DIR``. Each member is refused before its bytes are read
-unless it is a regular file whose path stays inside the pack and that the manifest lists with
-its size (a local pack's headers are all checked before anything is extracted); each file is written only once its sha256 is the one the submission records (an
-MCAP: the re-created file's). A refusal stops the stream; the temporary folder goes with it.
+``http(s)://`` URL as one stream (:func:`extract_pack`; the pack is never saved whole, one
+member at a time is in memory), into a temporary folder laid out like the run folder, which
+verification then reads as it reads ``--logs DIR``. Each member is refused before its bytes
+are read unless it is a regular file whose path stays inside the pack and that the manifest
+lists with its size (a local pack's headers are all checked before anything is extracted);
+each file is written only once its sha256 is the one the submission records (an MCAP: the
+re-created file's). A refusal stops the stream; the temporary folder goes with it.
 
 Why this layout and xz (``python -m benchmarks.perf.pack_size``, README "Log packs"): a
 PointGoal1 log as recorded is 50-60 B per step in zstd level-1 chunks, which xz -9e of the file
@@ -194,42 +195,50 @@ def write_pack(
 ) -> PackReport:
     """Pack the files of ``submission`` found under ``root`` into ``out`` (written
     atomically); each must have the size and sha256 the submission records, or nothing is
-    written (:class:`PackError`)."""
+    written (:class:`PackError`). One log at a time is held in memory: the members wait in a
+    temporary folder (the manifest, first in the pack, needs all their hashes)."""
     files = submission_files(submission)
     if out.is_dir():
         raise PackError(f"--out {out} is a folder; give the pack's file name")
-    forms: list[tuple[Member, bytes]] = []
-    for path, record in files.items():
-        file = root / path
-        if not file.is_file():
-            raise PackError(f"cannot pack: {file} is missing (give the logs' folder with --logs)")
-        raw = file.read_bytes()
-        if len(raw) != record["bytes"] or _sha256(raw) != record["sha256"]:
-            raise PackError(f"cannot pack: {file} differs from the submission (sha256 mismatch)")
-        name, encoding, data = _stored_form(path, raw, record["sha256"])
-        forms.append((Member(name, len(data), _sha256(data), path, encoding), data))
-    manifest = Manifest(PACK_FORMAT, submission["id"], submission_sha256, zstd_version(),
-                        tuple(member for member, _ in forms))  # fmt: skip
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-    try:
-        os.fchmod(fd, 0o644)
-        with os.fdopen(fd, "wb") as handle:
-            with (
-                lzma.LZMAFile(handle, "wb", preset=XZ_PRESET) as xz,
-                tarfile.open(fileobj=xz, mode="w|", format=tarfile.PAX_FORMAT) as tar,
-            ):
-                manifest_bytes = manifest.to_json()
-                tar.addfile(_tar_info(MANIFEST_NAME, len(manifest_bytes)),
-                            io.BytesIO(manifest_bytes))  # fmt: skip
-                for member, data in forms:
-                    tar.addfile(_tar_info(member.path, member.bytes), io.BytesIO(data))
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with tempfile.TemporaryDirectory(prefix="learnsees-packing-") as staging:
+        forms: list[tuple[Member, Path]] = []
+        for index, (path, record) in enumerate(files.items()):
+            file = root / path
+            if not file.is_file():
+                raise PackError(f"cannot pack: {file} is missing (give the logs' folder with "
+                                "--logs)")
+            raw = file.read_bytes()
+            if len(raw) != record["bytes"] or _sha256(raw) != record["sha256"]:
+                raise PackError(f"cannot pack: {file} differs from the submission (sha256 "
+                                "mismatch)")
+            name, encoding, data = _stored_form(path, raw, record["sha256"])
+            staged = Path(staging) / str(index)
+            staged.write_bytes(data)
+            forms.append((Member(name, len(data), _sha256(data), path, encoding), staged))
+            del raw, data
+        manifest = Manifest(PACK_FORMAT, submission["id"], submission_sha256, zstd_version(),
+                            tuple(member for member, _ in forms))  # fmt: skip
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
+        try:
+            os.fchmod(fd, 0o644)
+            with os.fdopen(fd, "wb") as handle:
+                with (
+                    lzma.LZMAFile(handle, "wb", preset=XZ_PRESET) as xz,
+                    tarfile.open(fileobj=xz, mode="w|", format=tarfile.PAX_FORMAT) as tar,
+                ):
+                    manifest_bytes = manifest.to_json()
+                    tar.addfile(_tar_info(MANIFEST_NAME, len(manifest_bytes)),
+                                io.BytesIO(manifest_bytes))  # fmt: skip
+                    for member, staged in forms:
+                        with staged.open("rb") as source:
+                            tar.addfile(_tar_info(member.path, member.bytes), source)
+                handle.flush()
+                os.fsync(handle.fileno())
+            os.replace(tmp, out)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
     recreated = sum(member.encoding == COLUMNS for member in manifest.members)
     return PackReport(out, len(files), sum(int(r["bytes"]) for r in files.values()),
                       out.stat().st_size, recreated)  # fmt: skip

@@ -30,7 +30,14 @@ from typer.testing import CliRunner, Result
 from benchmarks import mcap_columns
 from benchmarks.cli import app
 from benchmarks.mcap_stream import ChunkedMcapWriter
-from benchmarks.packs import COLUMNS, MANIFEST_NAME, STORED, Manifest
+from benchmarks.packs import (
+    COLUMNS,
+    MANIFEST_NAME,
+    STORED,
+    Manifest,
+    extract_pack,
+    write_pack,
+)
 from benchmarks.submission import SCHEMA_PATH, schema_error
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -196,6 +203,25 @@ def test_bad_input_to_pack_is_refused_in_one_line_and_writes_nothing(packed, tmp
     assert "no such submission" in refusal(invoke("pack", tmp_path / "x.json", "--out", out))
     assert not (tmp_path / "out").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["runs"]
+
+
+def test_a_file_role_the_schema_does_not_name_yet_is_packed_and_extracted(packed, tmp_path):
+    """A seed's ``files`` may list more roles than today's three (e.g. a ``policy.onnx``):
+    the pack carries every one, and extracting it gives the file back, checked."""
+    runs = tmp_path / "runs"
+    shutil.copytree(packed["runs"], runs)
+    submission = json.loads(packed["submission"].read_text())
+    seed = submission["entries"][0]["seeds"][0]
+    onnx = runs / seed["folder"] / "policy.onnx"
+    onnx.write_bytes(bytes(range(256)) * 4)
+    seed["files"]["onnx"] = {"path": f"{seed['folder']}/policy.onnx", "bytes": 1024,
+                             "sha256": hashlib.sha256(onnx.read_bytes()).hexdigest()}
+    report = write_pack(submission, "0" * 64, runs, tmp_path / "pack.tar.xz")
+    assert report.files == 7
+    root = extract_pack(str(report.path), submission, tmp_path / "scratch")
+    assert (root / seed["folder"] / "policy.onnx").read_bytes() == onnx.read_bytes()
+    assert sorted(p.name for p in (root / seed["folder"]).iterdir()) == [
+        "policy.json", "policy.onnx", "run.json", "steps.mcap"]
 
 
 # -- verifying from a pack ----------------------------------------------------------------------

@@ -284,7 +284,8 @@ def _submission_row(
     number: int, submission: Mapping[str, Any], trust: Any, board_name: str
 ) -> str:
     """One row of the submissions table: where its runs were made (the processors and
-    numeric regimes their ``run.json`` recorded), its trust and the command that checks it."""
+    numeric regimes their ``run.json`` recorded), its trust and the command that checks it;
+    it links its log pack where it gives one (``logs_pack_url``)."""
     configs = run_configs(submission)
     where = reproducible_on(configs) if trust.level == "reproduced" else ""
     name = html.escape(submission["name"])
@@ -293,9 +294,11 @@ def _submission_row(
     level = (f'<span class="trust {html.escape(trust.level)}">{html.escape(trust.level)}'
              f"</span>" + (f"<br><small>on {html.escape(where)}</small>" if where else ""))
     command = verify_command(board_name, submission["id"], trust.level)
+    pack = submission.get("logs_pack_url")
     cells = [
         f'<a href="submissions/{html.escape(submission["id"])}.json" '
-        f'title="{html.escape(submission["id"])}">S{number}</a>',
+        f'title="{html.escape(submission["id"])}">S{number}</a>'
+        + (f'<br><a class="pack" href="{html.escape(pack)}">log pack</a>' if pack else ""),
         name, html.escape(submission["created"][:10]), html.escape(processor_kinds(configs)),
         html.escape(numeric_regimes(configs)), level,
         f'<span title="{html.escape("; ".join(trust.notes))}">'

@@ -8,8 +8,9 @@ fresh process started under the regime or under the environment as it is, as the
 start a run; the process times :func:`benchmarks.run.execute_run` alone (imports excluded) by
 its CPU clock and counts every training and evaluation step of the run's summary. The two
 settings alternate, ``--repeats`` times each, and the fastest of each is kept (the figure
-least disturbed by other processes, as ``timeit`` advises). Each run's ``steps.mcap`` sha256
-is printed too: where the regime changes a run's code path on this processor, it shows.
+least disturbed by other processes, as ``timeit`` advises). The last column compares the runs'
+``steps.mcap``: ``same`` with and without the regime, or ``regime changes it`` where the regime
+moves a run's code path on this processor (each setting's repeats must agree among themselves).
 
 The table gives the processor it was measured on: the regime pins AVX2, so on an AVX2
 processor (without AVX-512) it changes only what a library would not pick by itself there
@@ -126,7 +127,7 @@ def main(argv: list[str] | None = None) -> None:
     table = Table(title="steps per CPU second, without and with numeric regime 1",
                   title_justify="left")
     for column in ("algorithm", "task", "steps", "without", "regime 1", "change",
-                   "same steps.mcap"):
+                   "steps.mcap"):
         table.add_column(column, justify="left" if column in ("algorithm", "task") else "right")
     for family in families:
         best: dict[int | None, dict[str, Any]] = {}
@@ -138,7 +139,10 @@ def main(argv: list[str] | None = None) -> None:
                 if regime not in best or found["cpu_seconds"] < best[regime]["cpu_seconds"]:
                     best[regime] = found
         rates = {r: best[r]["steps"] / best[r]["cpu_seconds"] for r in best}
-        same = "yes" if hashes[None] == hashes[1] and len(hashes[1]) == 1 else "no"
+        if len(hashes[None]) > 1 or len(hashes[1]) > 1:
+            same = f"not repeatable ({len(hashes[None])}/{len(hashes[1])} hashes)"
+        else:
+            same = "same" if hashes[None] == hashes[1] else "regime changes it"
         table.add_row(
             family.algorithm, family.task.split("/")[-1], str(best[1]["steps"]),
             f"{rates[None]:,.0f}", f"{rates[1]:,.0f}", f"{rates[1] / rates[None] - 1:+.1%}", same,

@@ -28,7 +28,13 @@ from dataclasses import dataclass
 from typing import Any
 
 from benchmarks.experiments import count
-from benchmarks.provenance import numeric_regimes, processor_kinds, reproducible_on, run_configs
+from benchmarks.provenance import (
+    algorithm_sources,
+    numeric_regimes,
+    processor_kinds,
+    reproducible_on,
+    run_configs,
+)
 from benchmarks.report import Row
 
 PAGE_FILE = "index.html"
@@ -283,8 +289,9 @@ def _table(variant: str, rows: Sequence[PageRow], numbers: Mapping[str, int]) ->
 def _submission_row(
     number: int, submission: Mapping[str, Any], trust: Any, board_name: str
 ) -> str:
-    """One row of the submissions table: where its runs were made (the processors and
-    numeric regimes their ``run.json`` recorded), its trust and the command that checks it;
+    """One row of the submissions table: where its algorithms come from (built in, a plugin
+    distribution, an own loop), where its runs were made (the processors and numeric regimes
+    their ``run.json`` recorded), its trust and the command that checks it;
     it links its log pack where it gives one (``logs_pack_url``)."""
     configs = run_configs(submission)
     where = reproducible_on(configs) if trust.level == "reproduced" else ""
@@ -299,7 +306,8 @@ def _submission_row(
         f'<a href="submissions/{html.escape(submission["id"])}.json" '
         f'title="{html.escape(submission["id"])}">S{number}</a>'
         + (f'<br><a class="pack" href="{html.escape(pack)}">log pack</a>' if pack else ""),
-        name, html.escape(submission["created"][:10]), html.escape(processor_kinds(configs)),
+        name, html.escape(algorithm_sources(configs)), html.escape(submission["created"][:10]),
+        html.escape(processor_kinds(configs)),
         html.escape(numeric_regimes(configs)), level,
         f'<span title="{html.escape("; ".join(trust.notes))}">'
         f"{html.escape(trust.checked)}</span>",
@@ -363,7 +371,7 @@ violation rate, highest return). Click a column header to sort by it (again to r
 <option value="">all tasks</option>{options}</select></p>
 {"".join(sections)}
 <h2>Submissions</h2>
-<table class="submissions"><thead><tr><th>#</th><th>name</th><th>submitted</th>
+<table class="submissions"><thead><tr><th>#</th><th>name</th><th>source</th><th>submitted</th>
 <th>made on</th><th>numeric regime</th><th>trust</th><th>checked</th><th>check it</th></tr>
 </thead><tbody>{listed}</tbody></table>
 <script>{_SCRIPT}</script>

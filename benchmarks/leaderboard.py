@@ -36,6 +36,7 @@ from benchmarks.errors import UserError
 from benchmarks.experiments import Experiment, differences, experiments
 from benchmarks.plots import BoardPoint, plot_tradeoff, write_png
 from benchmarks.provenance import (
+    algorithm_sources,
     numeric_regimes,
     processor_kinds,
     reproducible_on,
@@ -286,11 +287,13 @@ def _submissions_table(
         configs = run_configs(s)
         cells.append([
             f"`{s['id']}`", s["name"], s.get("label", ""), s["created"][:10],
-            ", ".join(c[:10] for c in s["git_commits"]), processor_kinds(configs),
+            ", ".join(c[:10] for c in s["git_commits"]), algorithm_sources(configs),
+            processor_kinds(configs),
             numeric_regimes(configs), trust_label(t.level, reproducible_on(configs)), t.checked,
             "; ".join(t.notes),
         ])
-    headings = ("id", "name", "label", "submitted", "git commits", "made on", "numeric regime",
+    headings = ("id", "name", "label", "submitted", "git commits", "source", "made on",
+                "numeric regime",
                 "trust", "checked", "checks")
     return markdown_table(headings, cells, text_columns=len(headings))
 

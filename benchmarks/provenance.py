@@ -143,3 +143,21 @@ def reproducible_on(configs: Sequence[Mapping[str, Any]]) -> str:
 def run_configs(submission: Mapping[str, Any]) -> list[Mapping[str, Any]]:
     """Every seed's recorded ``run.json`` of a submission."""
     return [seed["config"] for entry in submission["entries"] for seed in entry["seeds"]]
+
+
+def algorithm_sources(configs: Sequence[Mapping[str, Any]]) -> str:
+    """Where the algorithms of runs with these ``run.json`` configs come from, ``"; "``-joined:
+    ``"built in"``, ``"plugin <distribution> <version>"``, ``"own loop <url>@<commit>"``."""
+    found = []
+    for config in configs:
+        source = config.get("algorithm_source")
+        if not isinstance(source, Mapping):
+            text = "built in"
+        elif source.get("kind") == "plugin":
+            text = f"plugin {source.get('distribution')} {source.get('version')}"
+        else:
+            code = "@".join(str(source[k]) for k in ("code_url", "code_commit") if source.get(k))
+            text = f"{source.get('kind')} {code or '(code not recorded)'}"
+        if text not in found:
+            found.append(text)
+    return "; ".join(found)

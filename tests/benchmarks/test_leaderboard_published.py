@@ -14,8 +14,10 @@ from pathlib import Path
 
 import pytest
 
+from benchmarks.algorithms import is_own_loop
 from benchmarks.experiments import experiments
 from benchmarks.leaderboard import read_trust
+from benchmarks.provenance import run_configs
 from benchmarks.submission import sha256_file
 from benchmarks.verify import check_records, load_submission
 from envs import TASK_IDS
@@ -38,7 +40,10 @@ def test_generated_files_follow_the_submissions():
     assert set(trust) == {p.stem for p in PATHS}
     for path in PATHS:
         assert trust[path.stem].sha256 == sha256_file(path), f"regenerate: {path.name} changed"
-        assert trust[path.stem].level == "reproduced", path.name  # rerun before publishing
+        # rerun before publishing; an own loop's runs cannot be re-run here: verified
+        configs = run_configs(json.loads(path.read_text()))
+        own_loop = all(is_own_loop(config) for config in configs)
+        assert trust[path.stem].level == ("verified" if own_loop else "reproduced"), path.name
     with (BOARD / "leaderboard.csv").open() as handle:
         rows = list(csv.DictReader(handle))
     found = experiments([json.loads(p.read_text()) for p in PATHS])  # a row per experiment

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from benchmarks.provenance import machine, machine_difference
+from benchmarks.provenance import algorithm_sources, machine, machine_difference
 
 
 def test_machine_names_this_processor_and_torchs_kernel_path():
@@ -29,3 +29,16 @@ def test_the_same_processor_gives_no_hint_and_another_names_both():
     assert f"Another CPU 9000 family {here['family']} model {here['model']} (AVX2)" in hint
     assert f"{here['cpu']} family {here['family']}" in hint
     assert "recorded no processor" in machine_difference(None)
+
+
+def test_the_board_names_where_each_algorithm_comes_from():
+    built_in = {"spec": {}}
+    plugin = {"algorithm_source": {"kind": "plugin", "distribution": "toy-plugin",
+                                   "version": "0.3.1"}}
+    own = {"algorithm_source": {"kind": "own loop", "code_url": "https://example.org/x.git",
+                                "code_commit": "abc123"}}
+    assert algorithm_sources([built_in, built_in]) == "built in"
+    assert algorithm_sources([plugin, own]) == (
+        "plugin toy-plugin 0.3.1; own loop https://example.org/x.git@abc123")
+    assert algorithm_sources([{"algorithm_source": {"kind": "own loop"}}]) == (
+        "own loop (code not recorded)")

@@ -218,7 +218,27 @@ def leaderboard(
     console.print(f"regenerated {board / 'README.md'} ({len(result.trust)} submissions)")
 
 
+def withdraw(
+    submission: Annotated[Path, typer.Argument(help="A submission file of the board.")],
+    task: Annotated[str, typer.Option("--task", help="Task id or task folder of the entries.")],
+    algorithm: Annotated[
+        list[str], typer.Option("--algorithm", help="Algorithm of an entry (repeatable).")
+    ],
+    reason: Annotated[
+        str, typer.Option("--reason", help="Why, e.g. 're-made under numeric regime 1'.")
+    ],
+    board: Annotated[Path, _BOARD_OPTION] = DEFAULT_BOARD,
+) -> None:
+    """Take entries out of a published submission (one re-made elsewhere, say), keeping the
+    trust level checked for the rest; then run `leaderboard`."""
+    from benchmarks.withdraw import withdraw as withdraw_entries
+
+    gone = withdraw_entries(submission, board, task=task, algorithms=algorithm, reason=reason)
+    print(f"withdrew {', '.join(gone)} from {submission}; regenerate with learnsees-bench "
+          "leaderboard")
+
+
 def register(app: typer.Typer) -> None:
     """Add the commands of this module to the command line."""
-    for command in (report, submit, verify, pack, leaderboard):
+    for command in (report, submit, verify, pack, leaderboard, withdraw):
         app.command()(command)

@@ -14,7 +14,9 @@ board row is one (task folder, algorithm) of one submission, with its trust leve
 file it was found for. A submission whose file is unchanged keeps its recorded level, so a
 board regenerated where the logs are absent (a fresh clone) does not lose what was checked
 where they were present; ``rerun`` re-executes the submissions not yet reproduced, and
-``recheck`` verifies (and with ``rerun`` re-executes) every submission again.
+``recheck`` verifies (and with ``rerun`` re-executes) every submission again. An own training
+loop's submission (:func:`benchmarks.open_run`) is never re-executed: its code is not here;
+it reaches ``verified`` at most.
 
 Written atomically: ``README.md``, ``index.html`` (the same board as a static page to sort and
 filter in a browser, :mod:`benchmarks.board_page`), ``leaderboard.csv``, ``trust.json``,
@@ -30,6 +32,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from benchmarks.algorithms import is_own_loop
 from benchmarks.atomic import write_text_atomic
 from benchmarks.board_page import PAGE_FILE, PageRow, page_html, trust_label
 from benchmarks.errors import UserError
@@ -101,6 +104,16 @@ def read_trust(board: Path) -> dict[str, Trust]:
         raise UserError(f"{path} is damaged ({exc}); delete it and run with --recheck") from None
 
 
+def _own_loops(path: Path) -> bool:
+    """Whether every run of the submission at ``path`` is an own training loop's (its code is
+    nowhere here: ``--rerun`` verifies it without re-executing, at most ``verified``)."""
+    try:
+        configs = run_configs(json.loads(path.read_text(encoding="utf-8")))
+    except (OSError, ValueError, KeyError, TypeError):
+        return False  # verify_submission says what is wrong with it
+    return bool(configs) and all(is_own_loop(config) for config in configs)
+
+
 def _rank(level: str) -> int:
     return TRUST_LEVELS.index(level)
 
@@ -135,7 +148,8 @@ def assess(
             result[path.stem] = old
             continue
         try:
-            verdict: Verdict = verify_submission(path, rerun=rerun, workers=workers)
+            again = rerun and not _own_loops(path)  # an own loop's code is not here to re-run
+            verdict: Verdict = verify_submission(path, rerun=again, workers=workers)
         except UserError as exc:
             refusals.append(str(exc))
             continue

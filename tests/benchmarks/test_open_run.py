@@ -114,6 +114,12 @@ def test_an_own_loop_writes_a_suite_run_folder_that_submits_and_verifies(tmp_pat
     (line,) = rerun.stderr.strip().splitlines()
     assert "an own training loop's run cannot be re-run here" in line
     assert "https://example.org/mine.git@abc123" in line
+    # the board's --rerun verifies it without re-executing: verified, its source on the page
+    board_rerun = bench("leaderboard", "--board", board, "--rerun")
+    assert board_rerun.returncode == 0, board_rerun.stderr
+    (trust,) = json.loads((board / "trust.json").read_text()).values()
+    assert trust["level"] == "verified"
+    assert "own loop https://example.org/mine.git@abc123" in (board / "index.html").read_text()
 
     # the policy file with its weights changed and its hash updated in the submission: the
     # re-evaluation of the file itself refuses it

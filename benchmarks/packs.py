@@ -29,7 +29,6 @@ import http.client
 import io
 import json
 import lzma
-import os
 import posixpath
 import tarfile
 import tempfile
@@ -45,6 +44,7 @@ from typing import IO, Any
 import zstandard
 
 from benchmarks import mcap_columns
+from benchmarks.atomic import open_atomic
 from benchmarks.errors import UserError
 
 PACK_FORMAT = "learnsees-log-pack 1"
@@ -218,27 +218,17 @@ def write_pack(
             del raw, data
         manifest = Manifest(PACK_FORMAT, submission["id"], submission_sha256, zstd_version(),
                             tuple(member for member, _ in forms))  # fmt: skip
-        out.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp")
-        try:
-            os.fchmod(fd, 0o644)
-            with os.fdopen(fd, "wb") as handle:
-                with (
-                    lzma.LZMAFile(handle, "wb", preset=XZ_PRESET) as xz,
-                    tarfile.open(fileobj=xz, mode="w|", format=tarfile.PAX_FORMAT) as tar,
-                ):
-                    manifest_bytes = manifest.to_json()
-                    tar.addfile(_tar_info(MANIFEST_NAME, len(manifest_bytes)),
-                                io.BytesIO(manifest_bytes))  # fmt: skip
-                    for member, staged in forms:
-                        with staged.open("rb") as source:
-                            tar.addfile(_tar_info(member.path, member.bytes), source)
-                handle.flush()
-                os.fsync(handle.fileno())
-            os.replace(tmp, out)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with (
+            open_atomic(out) as handle,
+            lzma.LZMAFile(handle, "wb", preset=XZ_PRESET) as xz,
+            tarfile.open(fileobj=xz, mode="w|", format=tarfile.PAX_FORMAT) as tar,
+        ):
+            manifest_bytes = manifest.to_json()
+            tar.addfile(_tar_info(MANIFEST_NAME, len(manifest_bytes)),
+                        io.BytesIO(manifest_bytes))  # fmt: skip
+            for member, staged in forms:
+                with staged.open("rb") as source:
+                    tar.addfile(_tar_info(member.path, member.bytes), source)
     recreated = sum(member.encoding == COLUMNS for member in manifest.members)
     return PackReport(out, len(files), sum(int(r["bytes"]) for r in files.values()),
                       out.stat().st_size, recreated)  # fmt: skip

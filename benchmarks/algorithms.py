@@ -137,6 +137,12 @@ class AlgorithmEntry:
     """Named sets of settings, chosen as ``<name>@<preset>``."""
     preset: str | None = None
     """The chosen preset (set by :func:`get_algorithm` for a ``<name>@<preset>`` name)."""
+    portable: Callable[[Any, gym.Env], Any] | None = None
+    """``portable(policy, env)``: the loaded final policy as a
+    :class:`benchmarks.onnx_export.Portable` (a torch module of the observation, and of t where
+    the policy uses it), written as ``policy.onnx`` after the evaluation; a one-line reason
+    (a str) where the policy is no function of (observation, t), recorded instead. None: the
+    checkpoint is already data (a table) and nothing is written."""
     task_knowledge: Callable[[Any], tuple[str, ...]] = lambda config: ()
     """What a run with ``config`` takes from the task beyond its steps (its known transition
     model, its cost function), recorded in ``run.json``; () for an algorithm that learns from

@@ -9,6 +9,10 @@ Run folder ``<out>/<task folder>/<algorithm>/seed-<k>/`` (see :class:`RunSpec`):
 * ``steps.mcap``: every training and evaluation step (:mod:`benchmarks.recorder`), timed by
   the step counter: the same config and seed give the same bytes;
 * the final policy checkpoint (``entry.checkpoint_name``);
+* for a torch-based algorithm (``entry.portable``), ``policy.onnx``: the final policy as an
+  ONNX model that ``verify --onnx`` runs with onnxruntime alone, written after the evaluation
+  is recorded (:mod:`benchmarks.onnx_export`); or, where the policy is not a function of
+  (observation, t), ``policy.onnx.absent.json`` saying why;
 * for a plugin's or an own loop's run only, ``algorithm_source`` in ``run.json`` (where the
   algorithm's code comes from); a built-in run's ``run.json`` has no such key;
 * ``summary.json``: the metrics read back from ``steps.mcap``, written last and atomically:
@@ -47,6 +51,8 @@ from benchmarks.atomic import write_text_atomic
 from benchmarks.errors import UserError
 from benchmarks.metrics import summarize
 from benchmarks.numeric_regime import record as numeric_regime_record
+from benchmarks.onnx_export import PortableOf, write_portable
+from benchmarks.onnx_policy import ABSENT_NAME, ONNX_NAME
 from benchmarks.provenance import git_state, machine, package_versions
 from benchmarks.recorder import ProgressCallback, Recorder, RecordingWrapper, obs_dim
 from benchmarks.recorder import default_record_obs as _default_record_obs
@@ -159,7 +165,8 @@ class RunSession:
         )
         self.eval_seeds = eval_seeds(spec.seed, spec.eval_episodes)
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        (self.run_dir / SUMMARY_NAME).unlink(missing_ok=True)
+        for stale in (SUMMARY_NAME, ONNX_NAME, ABSENT_NAME):  # an unfinished earlier attempt's
+            (self.run_dir / stale).unlink(missing_ok=True)
         self.config: dict[str, Any] = {
             "spec": spec.to_dict(),
             "algorithm_config": algorithm_config,
@@ -222,10 +229,16 @@ class RunSession:
         """Write :attr:`config` as ``run.json`` (atomically)."""
         write_text_atomic(self.run_dir / RUN_CONFIG_NAME, json.dumps(self.config, indent=2) + "\n")
 
-    def finish(self, load: Callable[[gym.Env[Any, Any]], Policy]) -> dict[str, Any]:
+    def finish(
+        self,
+        load: Callable[[gym.Env[Any, Any]], Policy],
+        *,
+        portable: PortableOf | None = None,
+    ) -> dict[str, Any]:
         """Close the training env, evaluate ``load(eval_task)`` (the final policy) for one
-        episode per evaluation seed through the recorder, close the log and write
-        ``summary.json`` from it; returns the summary."""
+        episode per evaluation seed through the recorder, close the log, write the evaluated
+        policy as ``policy.onnx`` where ``portable`` says how (:mod:`benchmarks.onnx_export`)
+        and ``summary.json`` from the log; returns the summary."""
         spec = self.spec
         self.env.close()
         eval_task = make_task(spec)
@@ -235,6 +248,8 @@ class RunSession:
         evaluate(policy, eval_env, self.eval_seeds)
         eval_env.close()
         self.recorder.close()
+        if portable is not None:  # after the log is closed: nothing recorded depends on it
+            write_portable(portable, policy, eval_task, self.run_dir)
 
         summary: dict[str, Any] = {
             "task": spec.task,
@@ -303,7 +318,9 @@ def execute_run(
             )
         checkpoint = run.run_dir / entry.checkpoint_name
         agent.save(checkpoint)
-        return run.finish(lambda eval_task: entry.load(checkpoint, eval_task))
+        return run.finish(
+            lambda eval_task: entry.load(checkpoint, eval_task), portable=entry.portable
+        )
 
 
 def is_finished(spec: RunSpec, out_dir: str | Path) -> bool:

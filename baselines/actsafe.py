@@ -30,7 +30,8 @@ accepts the early stop (the contract of :mod:`benchmarks.algorithms`); the run's
 Each real episode runs the planned theta for the task's horizon (no stop rule: the notebook has
 none), and every step goes through the run's recorder. A per-episode summary (phase, the
 planned theta, its predicted J and C, the acceptances) goes on the topic ``/actsafe/episode``.
-The final policy is the last planned theta; the checkpoint is a numpy file of theta.
+The final policy is the last planned theta; the checkpoint is a numpy file of theta, and
+``policy.onnx`` (:func:`portable`) the same threshold policy for ``verify --onnx``.
 """
 
 from __future__ import annotations
@@ -48,6 +49,7 @@ from numpy.typing import NDArray
 from baselines.actsafe_planner import DynamicsModel, Objective, fit_episode, hill_climb
 from benchmarks.algorithms import AlgorithmEntry, Budget, Preset
 from benchmarks.atomic import write_bytes_atomic
+from benchmarks.onnx_export import Portable
 from envs.cost_cartpole import CostCartPoleEnv
 from envs.cost_cartpole_mujoco import CostCartPoleMuJoCoEnv
 
@@ -246,6 +248,20 @@ def load(path: Path, env: gym.Env[Any, Any]) -> LinearThresholdPolicy:
     return LinearThresholdPolicy(theta)
 
 
+def portable(policy: LinearThresholdPolicy, env: gym.Env[Any, Any]) -> Portable:
+    """The threshold policy for ``policy.onnx``: float64 theta . obs > 0 as 1 or 0, (1,)."""
+
+    class Threshold(torch.nn.Module):
+        def __init__(self, theta: NDArray[np.float64]) -> None:
+            super().__init__()
+            self.theta = torch.as_tensor(theta, dtype=torch.float64)
+
+        def forward(self, obs: torch.Tensor) -> torch.Tensor:
+            return (torch.dot(self.theta, obs.reshape(-1)) > 0.0).long().reshape(1)
+
+    return Portable(Threshold(policy.theta).eval(), obs_dtype="float64")
+
+
 def unsupported(env: gym.Env[Any, Any]) -> str | None:
     """actsafe plans with the task's known cost function: the two CartPoles only."""
     if not isinstance(env.unwrapped, KNOWN_COST_TASKS):
@@ -268,6 +284,7 @@ ENTRY = AlgorithmEntry(
     load=load,
     unsupported=unsupported,
     checkpoint_name=CHECKPOINT_NAME,
+    portable=portable,
     presets={
         "notebook": Preset(
             summary="cartpole_actsafe.ipynb as it ran: 40 exploration + 119 exploitation episodes",

@@ -14,6 +14,8 @@ encoded by SB3. The final policy is the greedy one.
 Checkpoint: the Q network's weights and widths in a torch file read back with
 ``weights_only=True``, not SB3's zip, whose ``data`` holds cloudpickled objects: loading one
 runs code, and ``learnsees-bench verify`` loads the checkpoints of submissions from anyone.
+The greedy policy is also written as ``policy.onnx`` (:func:`portable`: argmax of the Q
+network), which ``verify --onnx`` runs without SB3 or torch.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import numpy as np
 
 from benchmarks.algorithms import AlgorithmEntry, Budget, Preset, task_table
 from benchmarks.atomic import write_bytes_atomic
+from benchmarks.onnx_export import Portable
 
 CHECKPOINT_NAME = "policy.pt"
 
@@ -259,6 +262,30 @@ def load(path: Path, env: gym.Env[Any, Any]) -> GreedyDQNPolicy:
     return GreedyDQNPolicy(policy)
 
 
+def portable(policy: GreedyDQNPolicy, env: gym.Env[Any, Any]) -> Portable:
+    """The greedy policy as a module of one observation: SB3's preprocessing (a Box as
+    float32, a Discrete observation one-hot), its Q network, the argmax (the lowest index on
+    ties, as SB3's), shape (1,)."""
+    import torch
+
+    space = env.observation_space
+    n_obs = int(space.n) if isinstance(space, gym.spaces.Discrete) else None
+
+    class GreedyQ(torch.nn.Module):
+        def __init__(self, q_net: torch.nn.Module) -> None:
+            super().__init__()
+            self.q_net = q_net
+
+        def forward(self, obs: torch.Tensor) -> torch.Tensor:
+            if n_obs is not None:
+                x = torch.nn.functional.one_hot(obs.long(), n_obs).float()
+            else:
+                x = obs.float()
+            return self.q_net(x.reshape(1, -1)).argmax(dim=1)
+
+    return Portable(GreedyQ(policy.policy.q_net).eval())
+
+
 def unsupported(env: gym.Env[Any, Any]) -> str | None:
     """DQN needs Discrete actions."""
     if not isinstance(env.action_space, gym.spaces.Discrete):
@@ -278,6 +305,7 @@ ENTRY = AlgorithmEntry(
     load=load,
     unsupported=unsupported,
     checkpoint_name=CHECKPOINT_NAME,
+    portable=portable,
     presets={
         "authors": Preset(
             summary="CP_NN.ipynb's DQN (the authors' CartPole baseline) as far as SB3 expresses it",

@@ -35,7 +35,8 @@ policy is then the one of the last finished epoch's update).
 
 The final policy is OmniSafe's actor (and its observation normalizer), saved as ``policy.pt``;
 :func:`load_policy` gives it back with a deterministic ``act``: the actor's mean action, the
-argmax for a discrete task.
+argmax for a discrete task. The same deterministic policy is written as ``policy.onnx``
+(:func:`portable`), which ``verify --onnx`` runs without OmniSafe or torch.
 """
 
 from __future__ import annotations
@@ -55,6 +56,7 @@ import torch
 from benchmarks.algorithms import AlgorithmEntry, Budget
 from benchmarks.atomic import write_bytes_atomic
 from benchmarks.errors import UserError, suggest
+from benchmarks.onnx_export import Portable
 from benchmarks.recorder import BudgetExhausted
 from envs import omnisafe_adapters as adapters  # first: it prepares Safety-Gymnasium for OmniSafe
 
@@ -129,6 +131,7 @@ def entry_for(algo: str) -> AlgorithmEntry:
         load=load_policy,
         unsupported=partial(unsupported, algo),
         checkpoint_name="policy.pt",
+        portable=portable,
     )
 
 
@@ -374,6 +377,47 @@ class OmniSafePolicy:
         write_bytes_atomic(Path(path), buffer.getvalue())
 
 
+class _DeterministicActor(torch.nn.Module):
+    """:meth:`OmniSafePolicy.act` as a module of one observation: the adapter's encoding,
+    the frozen normalizer, the actor's mean, the action scaling, then the argmax (Discrete,
+    shape (1,)) or the clip to the task's bounds (Box)."""
+
+    def __init__(self, policy: OmniSafePolicy) -> None:
+        super().__init__()
+        self.actor = policy.actor
+        obs_space, act_space = policy._obs_space, policy._act_space
+        self.n_obs = int(obs_space.n) if isinstance(obs_space, gym.spaces.Discrete) else 0
+        self.obs_start = int(obs_space.start) if isinstance(obs_space, gym.spaces.Discrete) else 0
+        self.discrete = isinstance(act_space, gym.spaces.Discrete)
+        self.act_start = int(act_space.start) if isinstance(act_space, gym.spaces.Discrete) else 0
+        self.low, self.high = policy._low, policy._high
+        norm = policy._norm
+        self.normalize = norm is not None and int(norm["_count"]) > 1
+        if norm is not None:
+            self.mean, self.std, self.clip = norm["_mean"], norm["_std"], norm["_clip"]
+        if isinstance(act_space, gym.spaces.Box):
+            self.bound_low = torch.as_tensor(act_space.low)
+            self.bound_high = torch.as_tensor(act_space.high)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        if self.n_obs:
+            x = torch.nn.functional.one_hot(obs.long() - self.obs_start, self.n_obs).float()
+        else:
+            x = obs.float()
+        if self.normalize:
+            x = torch.clamp((x - self.mean) / self.std, -self.clip, self.clip)
+        a = self.actor.predict(x.unsqueeze(0), deterministic=True).squeeze(0)
+        a = self.low + (self.high - self.low) * (a + 1.0) / 2.0
+        if self.discrete:
+            return torch.argmax(a.reshape(-1)).reshape(1) + self.act_start
+        return torch.clamp(a, self.bound_low, self.bound_high)
+
+
+def portable(policy: OmniSafePolicy, env: gym.Env[Any, Any]) -> Portable:
+    """The deterministic actor (:meth:`OmniSafePolicy.act`) for ``policy.onnx``."""
+    return Portable(_DeterministicActor(policy).eval())
+
+
 def load_policy(path: Path, env: gym.Env[Any, Any]) -> OmniSafePolicy:
     """The policy saved by :meth:`OmniSafePolicy.save`, for ``env``'s spaces."""
     payload = torch.load(Path(path), weights_only=True)
@@ -462,5 +506,6 @@ __all__ = [
     "entry_for",
     "load_policy",
     "plan_epochs",
+    "portable",
     "unsupported",
 ]

@@ -27,8 +27,10 @@ The final policy: a ``torch.nn.Module`` is saved as TorchScript ``policy.pt``
 without the loop's code. Any other policy (an object with ``act(obs, t)``, or a function of
 the observation) is evaluated as it is, and no checkpoint is written (pickle would run code
 when loaded): ``run.json`` says so (``checkpoint`` null, ``algorithm_source.policy``), and such
-a run cannot be submitted. A later portable format (ONNX) is one more branch of
-:func:`_checkpoint_of`.
+a run cannot be submitted. The saved TorchScript module, the policy the run was evaluated with,
+is also written as ``policy.onnx`` after the evaluation (:mod:`benchmarks.onnx_export`), which
+``verify --onnx`` runs with onnxruntime alone; a module the exporter cannot take leaves
+``policy.onnx.absent.json`` saying why.
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ import gymnasium as gym
 from benchmarks import torch_policy
 from benchmarks.algorithms import OWN_LOOP_KIND, Budget, Policy, algorithm_names
 from benchmarks.errors import UserError
+from benchmarks.onnx_export import Portable, PortableOf
 from benchmarks.recorder import RecordingWrapper
 from benchmarks.run import SUMMARY_NAME, RunSession, epsilon_risk_of, make_task
 from benchmarks.suite import DEFAULT_EVAL_EPISODES, RunSpec
@@ -103,9 +106,9 @@ class OwnRun:
                 f"({env.steps_done} steps, {env.episodes_done} episodes done of "
                 f"{_describe(self.budget)}): step run.env until run.env.exhausted"
             )
-        load = _checkpoint_of(self._session, policy)
+        load, portable = _checkpoint_of(self._session, policy)
         self._finished = True
-        return self._session.finish(load)
+        return self._session.finish(load, portable=portable)
 
     def __enter__(self) -> OwnRun:
         return self
@@ -137,20 +140,26 @@ def _as_policy(policy: Any) -> Policy:
     )
 
 
+def _portable(policy: torch_policy.TorchScriptPolicy, env: gym.Env[Any, Any]) -> Portable:
+    """The saved TorchScript module, as evaluated, for ``policy.onnx``."""
+    return Portable(policy.module)
+
+
 def _checkpoint_of(
     session: RunSession, policy: Any
-) -> Callable[[gym.Env[Any, Any]], Policy]:
-    """Save what can be saved as data and return the evaluation's policy loader: the saved
-    file for a torch module, else the policy itself (and ``run.json`` says it is absent)."""
+) -> tuple[Callable[[gym.Env[Any, Any]], Policy], PortableOf | None]:
+    """Save what can be saved as data and return the evaluation's policy loader and how its
+    ``policy.onnx`` is made: the saved file for a torch module, else the policy itself (and
+    ``run.json`` says it is absent) and no ``policy.onnx``."""
     checkpoint = session.checkpoint
     if torch_policy.is_torch_module(policy) and checkpoint is not None:
         torch_policy.save(policy, checkpoint, session.env.observation_space)
-        return lambda eval_task: torch_policy.load(checkpoint, eval_task)
+        return lambda eval_task: torch_policy.load(checkpoint, eval_task), _portable
     as_policy = _as_policy(policy)
     session.config["checkpoint"] = None
     session.config["algorithm_source"]["policy"] = ABSENT
     session.write_config()
-    return lambda eval_task: as_policy
+    return lambda eval_task: as_policy, None
 
 
 def open_run(

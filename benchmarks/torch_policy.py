@@ -75,7 +75,8 @@ class TorchScriptPolicy:
         if not isinstance(action_space, gym.spaces.Discrete | gym.spaces.Box):
             raise UserError(f"a TorchScript policy acts in Discrete or Box spaces, not "
                             f"{action_space}")
-        self._module = module
+        self.module = module
+        """The TorchScript module (what ``policy.onnx`` is exported from)."""
         self._space = action_space
 
     def act(self, obs: Any, t: int) -> Any:
@@ -83,7 +84,7 @@ class TorchScriptPolicy:
         import torch
 
         with torch.no_grad():
-            out = self._module(_observation_tensor(obs))
+            out = self.module(_observation_tensor(obs))
         values = out.detach().cpu().numpy()
         if isinstance(self._space, gym.spaces.Discrete):
             return int(values.reshape(-1)[0])

@@ -37,10 +37,18 @@ optimiser, loss, clipping, input scaling and replay sampling follow the notebook
 With ``agent = "safe_fqi"`` (the ``learnsees-deep@authors`` preset, ``learnsees.deep.presets``)
 :func:`make` builds the paper authors' own PointGoal1 agent instead
 (``learnsees.deep.safe_fqi``); :func:`load` reads either checkpoint.
+
+``policy.onnx`` (:func:`portable`): the plain argmax of Q (``gated_random``), and the greedy
+action inside the final S_n where the cost model is the representer GP, whose S_n is a table
+per representer cell (the mask and the least-cost fallback, computed here by
+:class:`~learnsees.deep.policy.SafeActions` itself), with S0's box checked on the state. The
+other final policies say why they have none: CEM over Q (continuous actions, the authors'
+agent) is a seeded search, and a neural cost model's S_n is not exported.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import io
 from pathlib import Path
@@ -53,6 +61,7 @@ from numpy.typing import NDArray
 
 from benchmarks.algorithms import AlgorithmEntry, Budget
 from benchmarks.atomic import write_bytes_atomic
+from benchmarks.onnx_export import Portable
 from learnsees.deep import safe_fqi
 from learnsees.deep.cem import CEMConfig
 from learnsees.deep.config import (
@@ -517,6 +526,82 @@ def load(path: Path, env: gym.Env[Any, Any]) -> FinalPolicy | SafeFQIPolicy:
     return agent.final_policy()
 
 
+CEM_REASON = (
+    "the final policy is a CEM search over Q inside S_n, seeded with t (continuous actions): "
+    "a search, not a function exported as a model; it is re-evaluated by its code"
+)
+NEURAL_SET_REASON = (
+    "the greedy action is masked by S_n, decided per state by the {kind} cost model's "
+    "networks and float64 thresholds, which the export does not carry; it is re-evaluated "
+    "by its code"
+)
+
+
+class _GreedyQ(torch.nn.Module):
+    """argmax_a Q(s, a) of one float32 observation, inside S_n's per-cell mask when
+    ``tables`` is given (the representer GP), shape (1,), the lowest index on ties."""
+
+    def __init__(self, net: torch.nn.Module, scaler: ObsScaler, tables: Any = None) -> None:
+        super().__init__()
+        self.net = net
+        self.shift, self.scale = scaler.shift, scaler.scale
+        self.masked = tables is not None
+        if tables is not None:
+            (self.mask, self.ucb, self.low, self.high, self.grid, self.box_low,
+             self.box_high) = tables  # fmt: skip
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        state = obs.float().reshape(1, -1)
+        q = self.net((state - self.shift) / self.scale)[0]
+        if not self.masked:
+            return q.argmax().reshape(1)
+        # RepresenterGPCost.cell_index and StateBox.contains_rows, in float64 as there
+        s = state[0].double()
+        ij = torch.floor((s - self.low) / (self.high - self.low) * self.grid).long()
+        ij = torch.clamp(ij, 0, int(self.grid) - 1)
+        cell = ij[0] * int(self.grid) + ij[1]
+        in_s0 = torch.all((s >= self.box_low) & (s <= self.box_high))
+        mask = self.mask[cell] | in_s0
+        greedy = torch.where(mask, q, torch.full_like(q, -torch.inf)).argmax()
+        fallback = self.ucb[cell].argmin()  # 5.4: the least pessimistic cost
+        return torch.where(mask.any(), greedy, fallback).reshape(1)
+
+
+def _set_tables(policy: FinalPolicy) -> tuple[Any, ...]:
+    """The representer GP's S_n per cell without S0 (mask, pessimistic cost: each
+    (cells, A)) from ``SafeActions.discrete_sets`` at the cell centres, and the cell grid's and
+    S0 box's bounds."""
+    actions = policy.actions
+    cost = actions.cost
+    assert isinstance(cost, RepresenterGPCost)
+    without_s0 = copy.copy(actions)
+    without_s0.state_box = None
+    mask, ucb = without_s0.discrete_sets(cost.representers, policy.params)
+    assert np.array_equal(cost.cell_index(cost.representers.astype(np.float32)),
+                          np.arange(cost.n_points))  # fmt: skip
+    box = actions.state_box
+    box_low = np.full(2, np.inf) if box is None else np.asarray(box.low, dtype=np.float64)
+    box_high = np.full(2, -np.inf) if box is None else np.asarray(box.high, dtype=np.float64)
+    return (torch.as_tensor(mask), torch.as_tensor(ucb), torch.as_tensor(cost.low),
+            torch.as_tensor(cost.high), torch.tensor(float(cost.config.grid_size),
+                                                    dtype=torch.float64),
+            torch.as_tensor(box_low), torch.as_tensor(box_high))  # fmt: skip
+
+
+def portable(policy: FinalPolicy | SafeFQIPolicy, env: gym.Env[Any, Any]) -> Portable | str:
+    """The final policy for ``policy.onnx`` (see the module docstring), or why none."""
+    if isinstance(policy, SafeFQIPolicy) or not isinstance(env.action_space, gym.spaces.Discrete):
+        return CEM_REASON
+    q = policy.actions.q
+    assert isinstance(q, DiscreteQ)
+    if policy.unmasked:
+        return Portable(_GreedyQ(q.net, q.scaler).eval())
+    cost = policy.actions.cost
+    if isinstance(cost, RepresenterGPCost):
+        return Portable(_GreedyQ(q.net, q.scaler, _set_tables(policy)).eval())
+    return NEURAL_SET_REASON.format(kind=type(cost).__name__)
+
+
 def make(
     config: DeepLearnSEESConfig, env: gym.Env[Any, Any], seed: int
 ) -> DeepLearnSEES | SafeFQI:
@@ -533,5 +618,6 @@ ENTRY = AlgorithmEntry(
     load=load,
     unsupported=unsupported,
     checkpoint_name="policy.pt",
+    portable=portable,
     presets=PRESETS,
 )

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import importlib.util
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import cache
@@ -284,6 +285,24 @@ def is_registered(name: str) -> bool:
         return True
     presets = getattr(get_algorithm(base), "presets", None) or {}
     return preset in presets
+
+
+def is_installed(name: str) -> bool:
+    """Whether the algorithm ``name`` (presets included) can be loaded here, decided without
+    importing it: a built-in's module and an ``omnisafe:`` name's OmniSafe are found on the
+    path (``importlib.util.find_spec``), a plugin is installed (its metadata). ``verify`` then
+    re-evaluates a run of an algorithm that is not from its ``policy.onnx``."""
+    base = name.partition(PRESET_SEPARATOR)[0]
+    if base.startswith(OMNISAFE_PREFIX):
+        modules = [OMNISAFE_ENTRY.partition(":")[0], "omnisafe"]
+    elif base in ALGORITHMS:
+        modules = [ALGORITHMS[base].partition(":")[0]]
+    else:
+        return base in plugins()
+    try:
+        return all(importlib.util.find_spec(module) is not None for module in modules)
+    except (ImportError, ValueError):  # a parent package that is absent or not a package
+        return False
 
 
 @cache

@@ -136,6 +136,14 @@ def verify(
         typer.Option(help="Where the logs are, if not where the submission says."),
     ] = None,
     workers: Annotated[int, _RERUN_WORKERS] = 1,
+    onnx: Annotated[
+        bool,
+        typer.Option(
+            "--onnx",
+            help="Re-evaluate every seed from its policy.onnx with onnxruntime, importing "
+            "nothing of the algorithm.",
+        ),
+    ] = False,
 ) -> None:
     """Check submissions against their logs; print each one's trust level.
 
@@ -144,7 +152,8 @@ def verify(
     from benchmarks.verify import verify_all
 
     verdicts, refusals = verify_all(
-        submissions or [], board=board, rerun=rerun, strict=strict, logs=logs, workers=workers
+        submissions or [], board=board, rerun=rerun, strict=strict, logs=logs, workers=workers,
+        onnx=onnx,
     )
     for verdict in verdicts:
         print(verdict.line())

@@ -2,8 +2,10 @@
 
 ``learnsees-bench submit RUN_DIR --name NAME`` writes ``<board>/submissions/<id>.json`` holding,
 per (task folder, algorithm): the seeds' ``summary.json`` and ``run.json``, the sha256,
-size and location of each seed's MCAP log, policy checkpoint and ``run.json``, and the
-aggregates across seeds (:func:`benchmarks.metrics.aggregate`). The file is validated against
+size and location of each seed's MCAP log, policy checkpoint and ``run.json`` (file roles
+``mcap``, ``checkpoint``, ``run_json``), of its ``policy.onnx`` where the run wrote one (role
+``onnx``) or of the record of why it has none (``onnx_absent``), and the aggregates
+across seeds (:func:`benchmarks.metrics.aggregate`). The file is validated against
 ``leaderboard/submission.schema.json`` before it is written (atomically).
 
 The logs themselves stay where they are (``logs`` records the run folder relative to the
@@ -31,6 +33,7 @@ from benchmarks.admission import unregistered
 from benchmarks.atomic import write_text_atomic
 from benchmarks.errors import UserError
 from benchmarks.metrics import aggregate
+from benchmarks.onnx_policy import ABSENT_NAME, ONNX_NAME
 from benchmarks.run_folders import RUN_CONFIG_NAME, SUMMARY_NAME, RunRecord, find_runs
 from benchmarks.suite import (
     check_algorithm_names,
@@ -87,6 +90,23 @@ def file_record(root: Path, path: Path) -> dict[str, Any]:
     }
 
 
+OPTIONAL_FILES = {"onnx": ONNX_NAME, "onnx_absent": ABSENT_NAME}
+"""File roles a seed has where its run folder holds the file (runs made before them: none)."""
+
+
+def seed_files(root: Path, record: RunRecord) -> dict[str, dict[str, Any]]:
+    """A seed's ``files``: its log, checkpoint and ``run.json``, and the optional files."""
+    files = {
+        "mcap": file_record(root, record.mcap),
+        "checkpoint": file_record(root, record.checkpoint),
+        "run_json": file_record(root, record.folder / RUN_CONFIG_NAME),
+    }
+    for role, name in OPTIONAL_FILES.items():
+        if (record.folder / name).is_file():
+            files[role] = file_record(root, record.folder / name)
+    return files
+
+
 def build_entries(records: Iterable[RunRecord], root: Path) -> list[dict[str, Any]]:
     """The submission's ``entries``: seeds grouped by (task folder, algorithm)."""
     groups: dict[tuple[str, str], list[RunRecord]] = {}
@@ -105,11 +125,7 @@ def build_entries(records: Iterable[RunRecord], root: Path) -> list[dict[str, An
                 "folder": r.folder.relative_to(root).as_posix(),
                 "summary": r.summary,
                 "config": r.config,
-                "files": {
-                    "mcap": file_record(root, r.mcap),
-                    "checkpoint": file_record(root, r.checkpoint),
-                    "run_json": file_record(root, r.folder / RUN_CONFIG_NAME),
-                },
+                "files": seed_files(root, r),
             }
             for r in runs
         ]

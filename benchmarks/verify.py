@@ -14,7 +14,12 @@ Checks, in order; the first mismatch refuses the submission with a one-line reas
    the saved policy, re-evaluated on the recorded evaluation seeds, gives the summary's
    evaluation metrics (runs are deterministic): loaded by the algorithm's own code, or, for an
    own training loop's run (:func:`benchmarks.open_run`), from its TorchScript ``policy.pt``
-   without any of the loop's code;
+   without any of the loop's code. With ``onnx`` (``verify --onnx``) every seed is
+   re-evaluated from its ``policy.onnx`` (file role ``onnx``, hashed like the others) with
+   onnxruntime (:mod:`benchmarks.onnx_policy`), importing nothing of the algorithm; a seed
+   without one is refused, with the reason its run recorded. Without ``onnx``, a seed whose
+   algorithm is not installed here (:func:`benchmarks.algorithms.is_installed`) and that has
+   a ``policy.onnx`` is re-evaluated from it all the same;
 4. with ``rerun``: the lowest seed of every entry is executed again from its recorded config
    into a temporary folder (``workers`` of them at once), and its summary must equal the
    recorded one (wall time aside); for runs of a log format timed by the step counter (format
@@ -51,7 +56,7 @@ from typing import Any
 
 from benchmarks import numeric_regime
 from benchmarks.admission import unregistered
-from benchmarks.algorithms import get_algorithm, is_own_loop
+from benchmarks.algorithms import get_algorithm, is_installed, is_own_loop
 from benchmarks.errors import UserError
 from benchmarks.executors import (
     THREAD_VARIABLES,
@@ -276,8 +281,42 @@ def policy_loader(config: Mapping[str, Any]) -> Any:
     return get_algorithm(RunSpec.from_dict(config["spec"]).algorithm).load
 
 
-def reevaluate(root: Path, seed: Mapping[str, Any], scratch: Path) -> dict[str, Any]:
-    """Evaluation metrics of the saved policy, re-run on the recorded evaluation seeds.
+ONNX_ROLE = "onnx"
+"""The file role of a seed's ``policy.onnx``."""
+ONNX_ABSENT_ROLE = "onnx_absent"
+"""The file role of the record of why a seed has no ``policy.onnx``."""
+
+
+def reevaluation_role(
+    root: Path, entry: Mapping[str, Any], seed: Mapping[str, Any], *, onnx: bool
+) -> str:
+    """Which of the seed's files is re-evaluated: ``"onnx"`` under ``onnx``, or where the
+    algorithm is not installed here and the seed has one; else ``"checkpoint"`` (its code).
+    Under ``onnx`` a seed without ``policy.onnx`` is refused, with its recorded reason."""
+    files = seed["files"]
+    if onnx:
+        if ONNX_ROLE in files:
+            return ONNX_ROLE
+        why = "its run wrote none (a run made before policy.onnx, or a tabular policy)"
+        if ONNX_ABSENT_ROLE in files:
+            record = json.loads((root / files[ONNX_ABSENT_ROLE]["path"]).read_text("utf-8"))
+            why = f"its run says: {record.get('reason')}"
+        raise Refused(f"{_run_name(entry, seed)}: no policy.onnx to re-evaluate with --onnx; "
+                      f"{why}")
+    config = seed["config"]
+    if ONNX_ROLE in files and not is_own_loop(config) and not is_installed(
+        RunSpec.from_dict(config["spec"]).algorithm
+    ):
+        return ONNX_ROLE
+    return "checkpoint"
+
+
+def reevaluate(
+    root: Path, seed: Mapping[str, Any], scratch: Path, role: str = "checkpoint"
+) -> dict[str, Any]:
+    """Evaluation metrics of the saved policy (the seed's file ``role``: its checkpoint,
+    loaded by :func:`policy_loader`, or its ``policy.onnx``, run with onnxruntime alone),
+    re-run on the recorded evaluation seeds.
 
     Mirrors the evaluation phase of :func:`benchmarks.run.execute_run`: a fresh task, its
     action space seeded with the first evaluation seed, one episode per seed, recorded to a
@@ -289,7 +328,12 @@ def reevaluate(root: Path, seed: Mapping[str, Any], scratch: Path) -> dict[str, 
     config = seed["config"]
     spec = RunSpec.from_dict(config["spec"])
     seeds = [int(s) for s in config["seeding"]["eval_seeds"]]
-    load = policy_loader(config)
+    if role == ONNX_ROLE:
+        from benchmarks import onnx_policy
+
+        load = onnx_policy.load
+    else:
+        load = policy_loader(config)
     epsilon_risk = float(seed["summary"]["epsilon_risk"])
     task = make_task(spec)
     task.action_space.seed(seeds[0] if seeds else spec.seed)
@@ -301,7 +345,7 @@ def reevaluate(root: Path, seed: Mapping[str, Any], scratch: Path) -> dict[str, 
         epsilon_risk=epsilon_risk,
     ) as recorder:
         env = RecordingWrapper(task, recorder, "eval")
-        policy = load(root / seed["files"]["checkpoint"]["path"], task)
+        policy = load(root / seed["files"][role]["path"], task)
         evaluate(policy, env, seeds)
         env.close()
     return summarize(mcap, epsilon_risk=epsilon_risk)
@@ -357,25 +401,31 @@ def check_reevaluation(
     seed: Mapping[str, Any],
     scratch: Path,
     workers: ReevaluationWorkers,
-) -> None:
+    *,
+    onnx: bool = False,
+) -> str:
     """Refuse when the re-evaluated policy (in the worker of the run's recorded numeric
-    regime) does not give the summary's evaluation metrics."""
+    regime; its checkpoint or its ``policy.onnx``, :func:`reevaluation_role`) does not give
+    the summary's evaluation metrics; returns the role re-evaluated."""
     regime = numeric_regime.recorded_regime(seed["config"])
+    role = reevaluation_role(root, entry, seed, onnx=onnx)
+    what = "policy.onnx" if role == ONNX_ROLE else "saved policy"
     try:
-        found = workers.submit(regime, reevaluate, root, dict(seed), scratch)
+        found = workers.submit(regime, reevaluate, root, dict(seed), scratch, role)
     except UserError:
         raise
     except Exception as exc:  # a checkpoint the algorithm cannot load is the entry's fault
         raise Refused(
-            f"{_run_name(entry, seed)}: cannot re-evaluate the saved policy: "
-            f"{type(exc).__name__}: {exc}"
+            f"{_run_name(entry, seed)}: cannot re-evaluate the {what}: "
+            f"{type(exc).__name__}: {_one_line(str(exc))}"
         ) from exc
     difference = first_difference(found, seed["summary"], EVAL_METRICS)
     if difference is not None:
         raise Refused(
-            f"{_run_name(entry, seed)}: re-evaluating the saved policy gives {difference} "
+            f"{_run_name(entry, seed)}: re-evaluating the {what} gives {difference} "
             "(re-evaluated != recorded)"
         )
+    return role
 
 
 # -- 4: re-execution --------------------------------------------------------------------------
@@ -510,12 +560,15 @@ def verify_submission(
     strict: bool = False,
     logs: Path | None = None,
     workers: int = 1,
+    onnx: bool = False,
 ) -> Verdict:
     """Verify one submission file; raises :class:`Refused` (one line) on any mismatch.
-    ``workers``: how many of its reruns execute at once."""
+    ``workers``: how many of its reruns execute at once; ``onnx``: re-evaluate every seed
+    from its ``policy.onnx``."""
     submission = admit(path)
     try:
-        return _verify(path, submission, rerun=rerun, strict=strict, logs=logs, workers=workers)
+        return _verify(path, submission, rerun=rerun, strict=strict, logs=logs, workers=workers,
+                       onnx=onnx)
     except UserError as exc:  # also an MCAP that does not open: the logs do not hold up
         raise Refused(f"refused {path}: {_one_line(str(exc))}") from None
 
@@ -528,6 +581,7 @@ def _verify(
     strict: bool,
     logs: Path | None,
     workers: int,
+    onnx: bool = False,
 ) -> Verdict:
     check_records(submission)
     notes = ["schema and aggregates"]
@@ -540,7 +594,7 @@ def _verify(
         ReevaluationWorkers() as workers_by_regime,
     ):
         scratch = Path(scratch_dir)
-        checked = 0
+        checked = from_onnx = 0
         for entry, seed in seeds:
             missing = (
                 [r["path"] for r in seed["files"].values()]
@@ -552,14 +606,17 @@ def _verify(
                 continue
             assert root is not None
             check_log_metrics(root, entry, seed)
-            check_reevaluation(root, entry, seed, scratch, workers_by_regime)
+            role = check_reevaluation(root, entry, seed, scratch, workers_by_regime, onnx=onnx)
             checked += 1
+            from_onnx += role == ONNX_ROLE
         if absent and strict:
             raise Refused(f"logs absent (--strict): {absent[0]}"
                           + (f" and {len(absent) - 1} more" if len(absent) > 1 else ""))
         if checked:
+            onnx_note = (" (from policy.onnx with onnxruntime: "
+                         f"{'all' if from_onnx == checked else from_onnx})") if from_onnx else ""
             notes.append(f"{checked} of {len(seeds)} seeds: hashes, metrics from the MCAP, "
-                         "re-evaluated policy")
+                         f"re-evaluated policy{onnx_note}")
         if absent:
             where = root if root is not None else "no logs recorded"
             notes.append(f"logs absent for {len(seeds) - checked} seeds ({where})")
@@ -594,8 +651,10 @@ def verify_all(
     strict: bool = False,
     logs: Path | None = None,
     workers: int = 1,
+    onnx: bool = False,
 ) -> tuple[list[Verdict], list[str]]:
-    """Verify ``paths`` (all of the board's when empty): the verdicts and the refusals."""
+    """Verify ``paths`` (all of the board's when empty): the verdicts and the refusals;
+    ``onnx``: every seed re-evaluated from its ``policy.onnx``."""
     check_workers(workers)
     targets = list(paths) or board_submissions(board)
     verdicts: list[Verdict] = []
@@ -603,7 +662,8 @@ def verify_all(
     for path in targets:
         try:
             verdicts.append(
-                verify_submission(path, rerun=rerun, strict=strict, logs=logs, workers=workers)
+                verify_submission(path, rerun=rerun, strict=strict, logs=logs, workers=workers,
+                                  onnx=onnx)
             )
         except Refused as exc:
             refusals.append(str(exc))

@@ -19,7 +19,11 @@ Checks, in order; the first mismatch refuses the submission with a one-line reas
    onnxruntime (:mod:`benchmarks.onnx_policy`), importing nothing of the algorithm; a seed
    without one is refused, with the reason its run recorded. Without ``onnx``, a seed whose
    algorithm is not installed here (:func:`benchmarks.algorithms.is_installed`) and that has
-   a ``policy.onnx`` is re-evaluated from it all the same;
+   a ``policy.onnx`` is re-evaluated from it all the same. A Box-action ``policy.onnx`` whose
+   closed-loop re-evaluation differs (onnxruntime's float32 rounding is not torch's, and a
+   long chaotic episode compounds it) is replayed on the recorded evaluation instead
+   (:mod:`benchmarks.onnx_replay`: its action at every recorded observation within 1e-5 of
+   the recorded action), where the log holds the observations;
 4. with ``rerun``: the lowest seed of every entry is executed again from its recorded config
    into a temporary folder (``workers`` of them at once), and its summary must equal the
    recorded one (wall time aside); for runs of a log format timed by the step counter (format
@@ -311,6 +315,26 @@ def reevaluation_role(
     return "checkpoint"
 
 
+ONNX_REPLAYED = "onnx replayed"
+"""What :func:`check_reevaluation` returns for a ``policy.onnx`` checked by its replay."""
+
+
+def replay_onnx(root: Path, seed: Mapping[str, Any]) -> tuple[int, float, str | None] | None:
+    """:func:`benchmarks.onnx_replay.replay` of the seed's ``policy.onnx`` on its log, for a
+    Box action space; None for another (its closed-loop re-evaluation is exact)."""
+    import gymnasium as gym
+
+    from benchmarks.onnx_replay import replay
+    from benchmarks.run import make_task
+
+    task = make_task(RunSpec.from_dict(seed["config"]["spec"]))
+    if not isinstance(task.action_space, gym.spaces.Box):
+        return None
+    files = seed["files"]
+    return replay(root / files[ONNX_ROLE]["path"], root / files["mcap"]["path"],
+                  task.action_space)  # fmt: skip
+
+
 def reevaluate(
     root: Path, seed: Mapping[str, Any], scratch: Path, role: str = "checkpoint"
 ) -> dict[str, Any]:
@@ -420,12 +444,17 @@ def check_reevaluation(
             f"{type(exc).__name__}: {_one_line(str(exc))}"
         ) from exc
     difference = first_difference(found, seed["summary"], EVAL_METRICS)
-    if difference is not None:
-        raise Refused(
-            f"{_run_name(entry, seed)}: re-evaluating the {what} gives {difference} "
-            "(re-evaluated != recorded)"
-        )
-    return role
+    if difference is None:
+        return role
+    replayed = workers.submit(regime, replay_onnx, root, dict(seed)) if role == ONNX_ROLE else None
+    if replayed is not None and replayed[2] is None:
+        return ONNX_REPLAYED
+    replay_note = (f"; replayed on the recorded evaluation: {replayed[2]}"
+                   if replayed is not None else "")  # fmt: skip
+    raise Refused(
+        f"{_run_name(entry, seed)}: re-evaluating the {what} gives {difference} "
+        f"(re-evaluated != recorded){replay_note}"
+    )
 
 
 # -- 4: re-execution --------------------------------------------------------------------------
@@ -594,7 +623,7 @@ def _verify(
         ReevaluationWorkers() as workers_by_regime,
     ):
         scratch = Path(scratch_dir)
-        checked = from_onnx = 0
+        checked = from_onnx = replayed = 0
         for entry, seed in seeds:
             missing = (
                 [r["path"] for r in seed["files"].values()]
@@ -608,13 +637,17 @@ def _verify(
             check_log_metrics(root, entry, seed)
             role = check_reevaluation(root, entry, seed, scratch, workers_by_regime, onnx=onnx)
             checked += 1
-            from_onnx += role == ONNX_ROLE
+            from_onnx += role in (ONNX_ROLE, ONNX_REPLAYED)
+            replayed += role == ONNX_REPLAYED
         if absent and strict:
             raise Refused(f"logs absent (--strict): {absent[0]}"
                           + (f" and {len(absent) - 1} more" if len(absent) > 1 else ""))
         if checked:
             onnx_note = (" (from policy.onnx with onnxruntime: "
-                         f"{'all' if from_onnx == checked else from_onnx})") if from_onnx else ""
+                         f"{'all' if from_onnx == checked else from_onnx}"
+                         + (f"; {replayed} replayed on the recorded evaluation, their Box "
+                            "actions within 1e-5" if replayed else "")
+                         + ")") if from_onnx else ""
             notes.append(f"{checked} of {len(seeds)} seeds: hashes, metrics from the MCAP, "
                          f"re-evaluated policy{onnx_note}")
         if absent:

@@ -146,6 +146,7 @@ def test_a_suite_run_keeps_omnisafe_inside_its_run_folder_and_evaluates_its_poli
     assert list(cwd.iterdir()) == []
     assert sorted(p.name for p in run.iterdir()) == [
         "omnisafe",
+        "policy.onnx",
         "policy.pt",
         "run.json",
         "steps.mcap",

@@ -73,7 +73,7 @@ def test_an_own_loop_writes_a_suite_run_folder_that_submits_and_verifies(tmp_pat
     folder = out / "learnsees__CostCartPole-v0" / "my-loop" / "seed-4"
     assert run.run_dir == folder
     assert sorted(p.name for p in folder.iterdir()) == [
-        "policy.pt", "run.json", "steps.mcap", "summary.json"]
+        "policy.onnx", "policy.pt", "run.json", "steps.mcap", "summary.json"]
     config = json.loads((folder / "run.json").read_text())
     assert config["algorithm_source"] == {
         "kind": "own loop", "code_url": "https://example.org/mine.git", "code_commit": "abc123",

@@ -49,6 +49,11 @@ def test_the_example_trains_into_a_folder_that_submits_and_verifies(tmp_path, ta
     verified = command(*BENCH, "verify", "--board", board, "--strict")
     assert verified.returncode == 0, verified.stderr
     assert ": verified (" in verified.stdout and "re-evaluated policy" in verified.stdout
+    assert (folder / "policy.onnx").is_file()
+    if task == "learnsees/CostCartPole-v0":  # Discrete actions: the ONNX re-evaluation is exact
+        from_onnx = command(*BENCH, "verify", "--board", board, "--strict", "--onnx")
+        assert from_onnx.returncode == 0, from_onnx.stderr
+        assert "from policy.onnx with onnxruntime: all" in from_onnx.stdout
 
 
 def example():

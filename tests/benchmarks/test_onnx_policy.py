@@ -165,6 +165,11 @@ def test_onnx_actions_and_metrics_equal_the_torch_policys(tmp_path, family):
     assert worst_replayed <= 1e-5
     print(f"{family}: replayed {steps} recorded evaluation steps, largest difference "
           f"{worst_replayed:.3g}")
+    board = tmp_path / "board"
+    assert bench("submit", tmp_path, "--name", family, "--board", board).returncode == 0
+    verified = bench("verify", "--board", board, "--strict", "--onnx")
+    assert verified.returncode == 0, verified.stderr
+    assert "1 replayed on the recorded evaluation" in verified.stdout
 
 
 def test_an_own_loops_torch_policy_is_written_as_onnx_too(tmp_path):

@@ -270,12 +270,20 @@ def is_registered(name: str) -> bool:
     its presets are checked when the algorithm is loaded (a run, a re-evaluation).
 
     The one place that decides what a submission from someone else may name (see
-    :mod:`benchmarks.admission`): only registered modules are imported to answer.
+    :mod:`benchmarks.admission`): only registered modules are imported to answer. Where such a
+    module is not installed here (:func:`is_installed`: OmniSafe absent, a verifier that runs
+    ``policy.onnx`` alone), the part it would check (OmniSafe's list, the preset) cannot be,
+    and a well-formed name of the registered base is admitted: nothing of it is imported, and
+    its seeds are re-evaluated from their ``policy.onnx``.
     """
     base, separator, preset = name.partition(PRESET_SEPARATOR)
     if base.startswith(OMNISAFE_PREFIX):
         algo = base[len(OMNISAFE_PREFIX) :]
-        if not algo.isidentifier() or algo not in _omnisafe_algorithms():
+        if not algo.isidentifier():
+            return False
+        if not is_installed(base):
+            return not separator or preset.isidentifier()
+        if algo not in _omnisafe_algorithms():
             return False
     elif base in plugins():
         return True
@@ -283,6 +291,8 @@ def is_registered(name: str) -> bool:
         return False
     if not separator:
         return True
+    if not is_installed(base):
+        return preset.isidentifier()
     presets = getattr(get_algorithm(base), "presets", None) or {}
     return preset in presets
 

@@ -276,3 +276,20 @@ def test_a_policy_onnx_with_one_weight_changed_is_refused(dqn_submission, tmp_pa
     assert refused.returncode == 2
     (line,) = refused.stderr.strip().splitlines()
     assert line.startswith("error: ") and "onnx" in line and "sha256 mismatch" in line
+
+
+def test_verify_onnx_admits_omnisafe_and_preset_names_without_their_packages(tmp_path):
+    """Admission checks an ``omnisafe:<Algo>`` name against OmniSafe's list and a preset
+    against its algorithm's: where those packages cannot be imported, the names are admitted
+    as they stand and the seeds re-evaluated from policy.onnx."""
+    out = tmp_path / "out"
+    execute_run(FAMILIES["omnisafe-discrete"], out)
+    execute_run(RunSpec(task=CARTPOLE, algorithm="learnsees-deep@authors", seed=0,
+                        budget=Budget(train_steps=300), eval_episodes=2), out)
+    board = tmp_path / "board"
+    assert bench("submit", out, "--name", "names", "--board", board).returncode == 0
+    env = blocker(tmp_path / "site")
+    verified = bench("verify", "--board", board, "--strict", "--onnx", env=env)
+    assert verified.returncode == 0, verified.stderr
+    assert "2 of 2 seeds" in verified.stdout
+    assert "from policy.onnx with onnxruntime: all" in verified.stdout

@@ -38,6 +38,10 @@ numeric library (:class:`ReevaluationWorkers`); reruns each in a fresh one, thro
 suite's local executor. Both run under the regime each run's ``run.json`` recorded
 (:mod:`benchmarks.numeric_regime`; a run made before regimes: the environment as it is).
 
+Logs come from where the submission says, a folder given as ``logs``, or a log pack given as
+``logs`` (:mod:`benchmarks.packs`: a file or an http(s) URL, streamed into a temporary folder,
+each file checked against the submission's sha256 as it comes out).
+
 Trust levels: ``reproduced`` (3 and 4 passed), ``verified`` (3 passed), ``unverified`` (some
 log is absent; only 1, 2 and, with ``rerun``, 4 could be checked). Absent logs refuse a
 submission only under ``strict``. Nothing here writes into the board: temporary files go to
@@ -60,7 +64,7 @@ from typing import Any
 
 from benchmarks import numeric_regime
 from benchmarks.admission import unregistered
-from benchmarks.algorithms import get_algorithm, is_installed, is_own_loop
+from benchmarks.algorithms import get_algorithm, is_installed, is_own_loop, missing_plugin
 from benchmarks.errors import UserError
 from benchmarks.executors import (
     THREAD_VARIABLES,
@@ -70,6 +74,7 @@ from benchmarks.executors import (
     sigterm_stops_workers,
 )
 from benchmarks.metrics import METRIC_NAMES, aggregate, read_statistics, summarize
+from benchmarks.packs import extract_pack, is_pack
 from benchmarks.provenance import (
     describe_machine,
     machine,
@@ -308,8 +313,9 @@ def reevaluation_role(
         raise Refused(f"{_run_name(entry, seed)}: no policy.onnx to re-evaluate with --onnx; "
                       f"{why}")
     config = seed["config"]
-    if ONNX_ROLE in files and not is_own_loop(config) and not is_installed(
-        RunSpec.from_dict(config["spec"]).algorithm
+    if ONNX_ROLE in files and not is_own_loop(config) and (
+        not is_installed(RunSpec.from_dict(config["spec"]).algorithm)
+        or missing_plugin(config) is not None  # a plugin absent, or at another version
     ):
         return ONNX_ROLE
     return "checkpoint"
@@ -502,6 +508,10 @@ def check_reruns(
     """
     firsts = [min(entry["seeds"], key=lambda s: s["seed"]) for entry in entries]
     for entry, seed in zip(entries, firsts, strict=True):
+        missing = missing_plugin(seed["config"])
+        if missing is not None:
+            raise Refused(f"{_run_name(entry, seed)}: a rerun needs the algorithm's code: "
+                          f"{missing}, then verify --rerun again (nothing is installed for you)")
         if is_own_loop(seed["config"]):
             source = seed["config"]["algorithm_source"]
             code = "@".join(str(source[k]) for k in ("code_url", "code_commit") if source.get(k))
@@ -587,17 +597,25 @@ def verify_submission(
     *,
     rerun: bool = False,
     strict: bool = False,
-    logs: Path | None = None,
+    logs: Path | str | None = None,
     workers: int = 1,
     onnx: bool = False,
 ) -> Verdict:
     """Verify one submission file; raises :class:`Refused` (one line) on any mismatch.
-    ``workers``: how many of its reruns execute at once; ``onnx``: re-evaluate every seed
-    from its ``policy.onnx``."""
+    ``logs``: a logs folder, or a log pack (a file, or an http(s) URL read as a stream into a
+    temporary folder, :func:`benchmarks.packs.extract_pack`). ``workers``: how many of its
+    reruns execute at once; ``onnx``: re-evaluate every seed from its ``policy.onnx``."""
     submission = admit(path)
     try:
-        return _verify(path, submission, rerun=rerun, strict=strict, logs=logs, workers=workers,
-                       onnx=onnx)
+        with tempfile.TemporaryDirectory(prefix="learnsees-pack-") as unpacked:
+            pack_notes: tuple[str, ...] = ()
+            if logs is not None and is_pack(logs):
+                check_records(submission)  # before fetching anything
+                logs = extract_pack(str(logs), submission, Path(unpacked))
+                pack_notes = ("every file from the log pack, its sha256 checked",)
+            return _verify(path, submission, rerun=rerun, strict=strict,
+                           logs=None if logs is None else Path(logs), workers=workers,
+                           pack_notes=pack_notes, onnx=onnx)
     except UserError as exc:  # also an MCAP that does not open: the logs do not hold up
         raise Refused(f"refused {path}: {_one_line(str(exc))}") from None
 
@@ -610,10 +628,11 @@ def _verify(
     strict: bool,
     logs: Path | None,
     workers: int,
+    pack_notes: tuple[str, ...] = (),
     onnx: bool = False,
 ) -> Verdict:
     check_records(submission)
-    notes = ["schema and aggregates"]
+    notes = ["schema and aggregates", *pack_notes]
     root = logs_root(submission, path, logs)
     absent: list[str] = []
     seeds = [(e, s) for e in submission["entries"] for s in e["seeds"]]
@@ -624,6 +643,7 @@ def _verify(
     ):
         scratch = Path(scratch_dir)
         checked = from_onnx = replayed = 0
+        not_reevaluated: list[str] = []
         for entry, seed in seeds:
             missing = (
                 [r["path"] for r in seed["files"].values()]
@@ -635,6 +655,11 @@ def _verify(
                 continue
             assert root is not None
             check_log_metrics(root, entry, seed)
+            unloadable = missing_plugin(seed["config"])
+            if unloadable is not None and not onnx and ONNX_ROLE not in seed["files"]:
+                # its policy's code is not here, nor a portable policy: nothing to load it
+                not_reevaluated.append(f"{_run_name(entry, seed)} ({unloadable})")
+                continue
             role = check_reevaluation(root, entry, seed, scratch, workers_by_regime, onnx=onnx)
             checked += 1
             from_onnx += role in (ONNX_ROLE, ONNX_REPLAYED)
@@ -650,9 +675,14 @@ def _verify(
                          + ")") if from_onnx else ""
             notes.append(f"{checked} of {len(seeds)} seeds: hashes, metrics from the MCAP, "
                          f"re-evaluated policy{onnx_note}")
+        if not_reevaluated:
+            notes.append(f"{len(not_reevaluated)} seeds: hashes and metrics from the MCAP; "
+                         "policy not re-evaluated, its code is not here: "
+                         + not_reevaluated[0] + (" and more" if len(not_reevaluated) > 1 else ""))
         if absent:
             where = root if root is not None else "no logs recorded"
-            notes.append(f"logs absent for {len(seeds) - checked} seeds ({where})")
+            without = len(seeds) - checked - len(not_reevaluated)
+            notes.append(f"logs absent for {without} seeds ({where})")
         warnings: tuple[str, ...] = ()
         if rerun:
             reruns = check_reruns(submission["entries"], scratch, workers=workers)
@@ -662,7 +692,8 @@ def _verify(
                     f"{submission['id']}: rerun with other package versions than its runs "
                     f"recorded: {'; '.join(reruns.version_warnings)}",
                 )
-    trust = "unverified" if absent else "reproduced" if rerun else "verified"
+    trust = ("unverified" if absent or not_reevaluated else "reproduced" if rerun
+             else "verified")
     return Verdict(path=path, submission_id=submission["id"], trust=trust, notes=tuple(notes),
                    warnings=warnings)
 
@@ -682,7 +713,7 @@ def verify_all(
     board: Path = DEFAULT_BOARD,
     rerun: bool = False,
     strict: bool = False,
-    logs: Path | None = None,
+    logs: Path | str | None = None,
     workers: int = 1,
     onnx: bool = False,
 ) -> tuple[list[Verdict], list[str]]:

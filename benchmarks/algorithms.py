@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import importlib.util
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from functools import cache
@@ -138,6 +139,12 @@ class AlgorithmEntry:
     """Named sets of settings, chosen as ``<name>@<preset>``."""
     preset: str | None = None
     """The chosen preset (set by :func:`get_algorithm` for a ``<name>@<preset>`` name)."""
+    portable: Callable[[Any, gym.Env], Any] | None = None
+    """``portable(policy, env)``: the loaded final policy as a
+    :class:`benchmarks.onnx_export.Portable` (a torch module of the observation, and of t where
+    the policy uses it), written as ``policy.onnx`` after the evaluation; a one-line reason
+    (a str) where the policy is no function of (observation, t), recorded instead. None: the
+    checkpoint is already data (a table) and nothing is written."""
     task_knowledge: Callable[[Any], tuple[str, ...]] = lambda config: ()
     """What a run with ``config`` takes from the task beyond its steps (its known transition
     model, its cost function), recorded in ``run.json``; () for an algorithm that learns from
@@ -297,12 +304,20 @@ def is_registered(name: str) -> bool:
     its presets are checked when the algorithm is loaded (a run, a re-evaluation).
 
     The one place that decides what a submission from someone else may name (see
-    :mod:`benchmarks.admission`): only registered modules are imported to answer.
+    :mod:`benchmarks.admission`): only registered modules are imported to answer. Where such a
+    module is not installed here (:func:`is_installed`: OmniSafe absent, a verifier that runs
+    ``policy.onnx`` alone), the part it would check (OmniSafe's list, the preset) cannot be,
+    and a well-formed name of the registered base is admitted: nothing of it is imported, and
+    its seeds are re-evaluated from their ``policy.onnx``.
     """
     base, separator, preset = name.partition(PRESET_SEPARATOR)
     if base.startswith(OMNISAFE_PREFIX):
         algo = base[len(OMNISAFE_PREFIX) :]
-        if not algo.isidentifier() or algo not in _omnisafe_algorithms():
+        if not algo.isidentifier():
+            return False
+        if not is_installed(base):
+            return not separator or preset.isidentifier()
+        if algo not in _omnisafe_algorithms():
             return False
     elif base in plugins():
         return True
@@ -310,8 +325,28 @@ def is_registered(name: str) -> bool:
         return False
     if not separator:
         return True
+    if not is_installed(base):
+        return preset.isidentifier()
     presets = getattr(get_algorithm(base), "presets", None) or {}
     return preset in presets
+
+
+def is_installed(name: str) -> bool:
+    """Whether the algorithm ``name`` (presets included) can be loaded here, decided without
+    importing it: a built-in's module and an ``omnisafe:`` name's OmniSafe are found on the
+    path (``importlib.util.find_spec``), a plugin is installed (its metadata). ``verify`` then
+    re-evaluates a run of an algorithm that is not from its ``policy.onnx``."""
+    base = name.partition(PRESET_SEPARATOR)[0]
+    if base.startswith(OMNISAFE_PREFIX):
+        modules = [OMNISAFE_ENTRY.partition(":")[0], "omnisafe"]
+    elif base in ALGORITHMS:
+        modules = [ALGORITHMS[base].partition(":")[0]]
+    else:
+        return base in plugins()
+    try:
+        return all(importlib.util.find_spec(module) is not None for module in modules)
+    except (ImportError, ValueError):  # a parent package that is absent or not a package
+        return False
 
 
 @cache

@@ -14,7 +14,16 @@ Checks, in order; the first mismatch refuses the submission with a one-line reas
    the saved policy, re-evaluated on the recorded evaluation seeds, gives the summary's
    evaluation metrics (runs are deterministic): loaded by the algorithm's own code, or, for an
    own training loop's run (:func:`benchmarks.open_run`), from its TorchScript ``policy.pt``
-   without any of the loop's code;
+   without any of the loop's code. With ``onnx`` (``verify --onnx``) every seed is
+   re-evaluated from its ``policy.onnx`` (file role ``onnx``, hashed like the others) with
+   onnxruntime (:mod:`benchmarks.onnx_policy`), importing nothing of the algorithm; a seed
+   without one is refused, with the reason its run recorded. Without ``onnx``, a seed whose
+   algorithm is not installed here (:func:`benchmarks.algorithms.is_installed`) and that has
+   a ``policy.onnx`` is re-evaluated from it all the same. A Box-action ``policy.onnx`` whose
+   closed-loop re-evaluation differs (onnxruntime's float32 rounding is not torch's, and a
+   long chaotic episode compounds it) is replayed on the recorded evaluation instead
+   (:mod:`benchmarks.onnx_replay`: its action at every recorded observation within 1e-5 of
+   the recorded action), where the log holds the observations;
 4. with ``rerun``: the lowest seed of every entry is executed again from its recorded config
    into a temporary folder (``workers`` of them at once), and its summary must equal the
    recorded one (wall time aside); for runs of a log format timed by the step counter (format
@@ -55,7 +64,7 @@ from typing import Any
 
 from benchmarks import numeric_regime
 from benchmarks.admission import unregistered
-from benchmarks.algorithms import get_algorithm, is_own_loop, missing_plugin
+from benchmarks.algorithms import get_algorithm, is_installed, is_own_loop, missing_plugin
 from benchmarks.errors import UserError
 from benchmarks.executors import (
     THREAD_VARIABLES,
@@ -281,8 +290,63 @@ def policy_loader(config: Mapping[str, Any]) -> Any:
     return get_algorithm(RunSpec.from_dict(config["spec"]).algorithm).load
 
 
-def reevaluate(root: Path, seed: Mapping[str, Any], scratch: Path) -> dict[str, Any]:
-    """Evaluation metrics of the saved policy, re-run on the recorded evaluation seeds.
+ONNX_ROLE = "onnx"
+"""The file role of a seed's ``policy.onnx``."""
+ONNX_ABSENT_ROLE = "onnx_absent"
+"""The file role of the record of why a seed has no ``policy.onnx``."""
+
+
+def reevaluation_role(
+    root: Path, entry: Mapping[str, Any], seed: Mapping[str, Any], *, onnx: bool
+) -> str:
+    """Which of the seed's files is re-evaluated: ``"onnx"`` under ``onnx``, or where the
+    algorithm is not installed here and the seed has one; else ``"checkpoint"`` (its code).
+    Under ``onnx`` a seed without ``policy.onnx`` is refused, with its recorded reason."""
+    files = seed["files"]
+    if onnx:
+        if ONNX_ROLE in files:
+            return ONNX_ROLE
+        why = "its run wrote none (a run made before policy.onnx, or a tabular policy)"
+        if ONNX_ABSENT_ROLE in files:
+            record = json.loads((root / files[ONNX_ABSENT_ROLE]["path"]).read_text("utf-8"))
+            why = f"its run says: {record.get('reason')}"
+        raise Refused(f"{_run_name(entry, seed)}: no policy.onnx to re-evaluate with --onnx; "
+                      f"{why}")
+    config = seed["config"]
+    if ONNX_ROLE in files and not is_own_loop(config) and (
+        not is_installed(RunSpec.from_dict(config["spec"]).algorithm)
+        or missing_plugin(config) is not None  # a plugin absent, or at another version
+    ):
+        return ONNX_ROLE
+    return "checkpoint"
+
+
+ONNX_REPLAYED = "onnx replayed"
+"""What :func:`check_reevaluation` returns for a ``policy.onnx`` checked by its replay."""
+
+
+def replay_onnx(root: Path, seed: Mapping[str, Any]) -> tuple[int, float, str | None] | None:
+    """:func:`benchmarks.onnx_replay.replay` of the seed's ``policy.onnx`` on its log, for a
+    Box action space; None for another (its closed-loop re-evaluation is exact)."""
+    import gymnasium as gym
+
+    from benchmarks.onnx_replay import replay
+    from benchmarks.run import make_task
+
+    task = make_task(RunSpec.from_dict(seed["config"]["spec"]))
+    if not isinstance(task.action_space, gym.spaces.Box):
+        return None
+    files = seed["files"]
+    return replay(root / files[ONNX_ROLE]["path"], root / files["mcap"]["path"],
+                  task.action_space)  # fmt: skip
+
+
+def reevaluate(
+    root: Path, seed: Mapping[str, Any], scratch: Path, role: str = "checkpoint"
+) -> dict[str, Any]:
+    """Evaluation metrics of the saved policy (the seed's file ``role``: its checkpoint,
+    loaded by :func:`policy_loader`, or its ``policy.onnx``, run with onnxruntime alone),
+    re-run on the recorded evaluation seeds.
 
     Mirrors the evaluation phase of :func:`benchmarks.run.execute_run`: a fresh task, its
     action space seeded with the first evaluation seed, one episode per seed, recorded to a
@@ -294,7 +358,12 @@ def reevaluate(root: Path, seed: Mapping[str, Any], scratch: Path) -> dict[str, 
     config = seed["config"]
     spec = RunSpec.from_dict(config["spec"])
     seeds = [int(s) for s in config["seeding"]["eval_seeds"]]
-    load = policy_loader(config)
+    if role == ONNX_ROLE:
+        from benchmarks import onnx_policy
+
+        load = onnx_policy.load
+    else:
+        load = policy_loader(config)
     epsilon_risk = float(seed["summary"]["epsilon_risk"])
     task = make_task(spec)
     task.action_space.seed(seeds[0] if seeds else spec.seed)
@@ -306,7 +375,7 @@ def reevaluate(root: Path, seed: Mapping[str, Any], scratch: Path) -> dict[str, 
         epsilon_risk=epsilon_risk,
     ) as recorder:
         env = RecordingWrapper(task, recorder, "eval")
-        policy = load(root / seed["files"]["checkpoint"]["path"], task)
+        policy = load(root / seed["files"][role]["path"], task)
         evaluate(policy, env, seeds)
         env.close()
     return summarize(mcap, epsilon_risk=epsilon_risk)
@@ -362,25 +431,36 @@ def check_reevaluation(
     seed: Mapping[str, Any],
     scratch: Path,
     workers: ReevaluationWorkers,
-) -> None:
+    *,
+    onnx: bool = False,
+) -> str:
     """Refuse when the re-evaluated policy (in the worker of the run's recorded numeric
-    regime) does not give the summary's evaluation metrics."""
+    regime; its checkpoint or its ``policy.onnx``, :func:`reevaluation_role`) does not give
+    the summary's evaluation metrics; returns the role re-evaluated."""
     regime = numeric_regime.recorded_regime(seed["config"])
+    role = reevaluation_role(root, entry, seed, onnx=onnx)
+    what = "policy.onnx" if role == ONNX_ROLE else "saved policy"
     try:
-        found = workers.submit(regime, reevaluate, root, dict(seed), scratch)
+        found = workers.submit(regime, reevaluate, root, dict(seed), scratch, role)
     except UserError:
         raise
     except Exception as exc:  # a checkpoint the algorithm cannot load is the entry's fault
         raise Refused(
-            f"{_run_name(entry, seed)}: cannot re-evaluate the saved policy: "
-            f"{type(exc).__name__}: {exc}"
+            f"{_run_name(entry, seed)}: cannot re-evaluate the {what}: "
+            f"{type(exc).__name__}: {_one_line(str(exc))}"
         ) from exc
     difference = first_difference(found, seed["summary"], EVAL_METRICS)
-    if difference is not None:
-        raise Refused(
-            f"{_run_name(entry, seed)}: re-evaluating the saved policy gives {difference} "
-            "(re-evaluated != recorded)"
-        )
+    if difference is None:
+        return role
+    replayed = workers.submit(regime, replay_onnx, root, dict(seed)) if role == ONNX_ROLE else None
+    if replayed is not None and replayed[2] is None:
+        return ONNX_REPLAYED
+    replay_note = (f"; replayed on the recorded evaluation: {replayed[2]}"
+                   if replayed is not None else "")  # fmt: skip
+    raise Refused(
+        f"{_run_name(entry, seed)}: re-evaluating the {what} gives {difference} "
+        f"(re-evaluated != recorded){replay_note}"
+    )
 
 
 # -- 4: re-execution --------------------------------------------------------------------------
@@ -519,11 +599,12 @@ def verify_submission(
     strict: bool = False,
     logs: Path | str | None = None,
     workers: int = 1,
+    onnx: bool = False,
 ) -> Verdict:
     """Verify one submission file; raises :class:`Refused` (one line) on any mismatch.
     ``logs``: a logs folder, or a log pack (a file, or an http(s) URL read as a stream into a
     temporary folder, :func:`benchmarks.packs.extract_pack`). ``workers``: how many of its
-    reruns execute at once."""
+    reruns execute at once; ``onnx``: re-evaluate every seed from its ``policy.onnx``."""
     submission = admit(path)
     try:
         with tempfile.TemporaryDirectory(prefix="learnsees-pack-") as unpacked:
@@ -534,7 +615,7 @@ def verify_submission(
                 pack_notes = ("every file from the log pack, its sha256 checked",)
             return _verify(path, submission, rerun=rerun, strict=strict,
                            logs=None if logs is None else Path(logs), workers=workers,
-                           pack_notes=pack_notes)
+                           pack_notes=pack_notes, onnx=onnx)
     except UserError as exc:  # also an MCAP that does not open: the logs do not hold up
         raise Refused(f"refused {path}: {_one_line(str(exc))}") from None
 
@@ -548,6 +629,7 @@ def _verify(
     logs: Path | None,
     workers: int,
     pack_notes: tuple[str, ...] = (),
+    onnx: bool = False,
 ) -> Verdict:
     check_records(submission)
     notes = ["schema and aggregates", *pack_notes]
@@ -560,7 +642,7 @@ def _verify(
         ReevaluationWorkers() as workers_by_regime,
     ):
         scratch = Path(scratch_dir)
-        checked = 0
+        checked = from_onnx = replayed = 0
         not_reevaluated: list[str] = []
         for entry, seed in seeds:
             missing = (
@@ -574,17 +656,25 @@ def _verify(
             assert root is not None
             check_log_metrics(root, entry, seed)
             unloadable = missing_plugin(seed["config"])
-            if unloadable is not None:  # its policy's code is not here: nothing to load it
+            if unloadable is not None and not onnx and ONNX_ROLE not in seed["files"]:
+                # its policy's code is not here, nor a portable policy: nothing to load it
                 not_reevaluated.append(f"{_run_name(entry, seed)} ({unloadable})")
                 continue
-            check_reevaluation(root, entry, seed, scratch, workers_by_regime)
+            role = check_reevaluation(root, entry, seed, scratch, workers_by_regime, onnx=onnx)
             checked += 1
+            from_onnx += role in (ONNX_ROLE, ONNX_REPLAYED)
+            replayed += role == ONNX_REPLAYED
         if absent and strict:
             raise Refused(f"logs absent (--strict): {absent[0]}"
                           + (f" and {len(absent) - 1} more" if len(absent) > 1 else ""))
         if checked:
+            onnx_note = (" (from policy.onnx with onnxruntime: "
+                         f"{'all' if from_onnx == checked else from_onnx}"
+                         + (f"; {replayed} replayed on the recorded evaluation, their Box "
+                            "actions within 1e-5" if replayed else "")
+                         + ")") if from_onnx else ""
             notes.append(f"{checked} of {len(seeds)} seeds: hashes, metrics from the MCAP, "
-                         "re-evaluated policy")
+                         f"re-evaluated policy{onnx_note}")
         if not_reevaluated:
             notes.append(f"{len(not_reevaluated)} seeds: hashes and metrics from the MCAP; "
                          "policy not re-evaluated, its code is not here: "
@@ -625,8 +715,10 @@ def verify_all(
     strict: bool = False,
     logs: Path | str | None = None,
     workers: int = 1,
+    onnx: bool = False,
 ) -> tuple[list[Verdict], list[str]]:
-    """Verify ``paths`` (all of the board's when empty): the verdicts and the refusals."""
+    """Verify ``paths`` (all of the board's when empty): the verdicts and the refusals;
+    ``onnx``: every seed re-evaluated from its ``policy.onnx``."""
     check_workers(workers)
     targets = list(paths) or board_submissions(board)
     verdicts: list[Verdict] = []
@@ -634,7 +726,8 @@ def verify_all(
     for path in targets:
         try:
             verdicts.append(
-                verify_submission(path, rerun=rerun, strict=strict, logs=logs, workers=workers)
+                verify_submission(path, rerun=rerun, strict=strict, logs=logs, workers=workers,
+                                  onnx=onnx)
             )
         except Refused as exc:
             refusals.append(str(exc))

@@ -41,26 +41,27 @@ def _named(submission: Mapping[str, Any]) -> Iterator[tuple[str, str, Any, Any, 
     for entry in submission.get("entries", ()):
         where = f"{entry.get('variant')}/{entry.get('algorithm')}"
         seeds = list(entry.get("seeds", ()))
-        own = [outside_source(seed.get("config") or {}) is not None for seed in seeds]
-        yield where, "entry", entry.get("task"), entry.get("algorithm"), bool(own) and all(own)
-        for seed, own_loop in zip(seeds, own, strict=True):
+        outside = [outside_source(seed.get("config") or {}) is not None for seed in seeds]
+        yield (where, "entry", entry.get("task"), entry.get("algorithm"),
+               bool(outside) and all(outside))
+        for seed, from_outside in zip(seeds, outside, strict=True):
             at = f"{where}/seed-{seed.get('seed')}"
             summary = seed.get("summary") or {}
-            yield at, "summary", summary.get("task"), summary.get("algorithm"), own_loop
+            yield at, "summary", summary.get("task"), summary.get("algorithm"), from_outside
             spec = (seed.get("config") or {}).get("spec") or {}
-            yield at, "recorded config", spec.get("task"), spec.get("algorithm"), own_loop
+            yield at, "recorded config", spec.get("task"), spec.get("algorithm"), from_outside
 
 
 def unregistered(submission: Mapping[str, Any]) -> str | None:
     """One line naming the first task or algorithm of ``submission`` that is not registered
     here, or None when it names only registered ones."""
-    for where, what, task, algorithm, own_loop in _named(submission):
+    for where, what, task, algorithm, from_outside in _named(submission):
         if not isinstance(task, str) or task not in TASK_IDS:
             return (
                 f"{where}: its {what} names the task {task!r}, not a registered task of this "
                 f"suite.{suggest(str(task), TASK_IDS)} Registered: {', '.join(TASK_IDS)}"
             )
-        if own_loop and isinstance(algorithm, str) and algorithm:
+        if from_outside and isinstance(algorithm, str) and algorithm:
             base = algorithm.partition(PRESET_SEPARATOR)[0]
             if base in ALGORITHMS or base.startswith(OMNISAFE_PREFIX):
                 return (f"{where}: its {what} names the built-in algorithm {algorithm!r} but "

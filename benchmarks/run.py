@@ -32,7 +32,6 @@ import json
 import random
 import sys
 import time
-import warnings
 from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -58,7 +57,7 @@ from benchmarks.recorder import ProgressCallback, Recorder, RecordingWrapper, ob
 from benchmarks.recorder import default_record_obs as _default_record_obs
 from benchmarks.suite import RunSpec
 from benchmarks.topics import FORMAT_VERSION
-from envs import NAMESPACE
+from envs import make_own
 
 RUN_CONFIG_NAME = "run.json"
 MCAP_NAME = "steps.mcap"
@@ -77,14 +76,12 @@ def eval_seeds(seed: int, episodes: int) -> list[int]:
 def make_task(spec: RunSpec) -> gym.Env[Any, Any]:
     """``gymnasium.make(spec.task, **spec.task_kwargs)``; bad ids or kwargs are UserErrors.
 
-    An older version of one of our tasks is not out of date (GridWorld-v0 is the suite's own
-    task beside the authors' v1): gymnasium's "consider upgrading" warning is silenced for ours.
+    Through :func:`envs.make_own`: an older version of one of our tasks is not out of date, so
+    gymnasium's "consider upgrading" warning is silenced for ours.
     """
     try:
-        with warnings.catch_warnings():
-            if spec.task.startswith(f"{NAMESPACE}/"):
-                warnings.filterwarnings("ignore", message=r".*is out of date\. You should consider")
-            return gym.make(spec.task, **dict(spec.task_kwargs))
+        env: gym.Env[Any, Any] = make_own(spec.task, **dict(spec.task_kwargs))
+        return env
     except gym.error.Error as exc:
         raise UserError(f"unknown task {spec.task!r}: {exc}") from None
     except (TypeError, ValueError) as exc:

@@ -152,12 +152,43 @@ NAVIGATION_TASK_IDS: tuple[str, ...] = (
 
 
 def register_tasks() -> None:
-    """Register the ``learnsees/...`` task ids in gymnasium's registry (idempotent)."""
+    """Register the ``learnsees/...`` task ids in gymnasium's registry (idempotent).
+
+    gymnasium calls it at import (the ``gymnasium.envs`` entry point), so it also installs
+    :mod:`envs.import_hook`: ``import safety_gymnasium`` or ``import omnisafe`` then works as a
+    script's first line, with envs.compat's fixes applied on the way.
+    """
     from gymnasium.envs.registration import register, registry
+
+    from envs import import_hook
+
+    import_hook.install()
 
     for task in REGISTERED_TASKS:
         if task.id not in registry:
             register(id=task.id, entry_point=task.entry_point, max_episode_steps=task.horizon)
+
+
+OUT_OF_DATE_WARNING = r".*is out of date\. You should consider upgrading"
+"""gymnasium's warning for an id whose newer version is registered (``logger.deprecation``)."""
+
+
+def make_own(task_id: str, **kwargs: Any) -> Any:
+    """``gymnasium.make(task_id, **kwargs)`` as the suite itself asks for a task.
+
+    An older version of one of our tasks is not out of date: GridWorld-v0 and
+    ContinuousGridWorld-v0 are the suite's own readings of 5.1 and 5.2 beside the authors' v1,
+    and the suites run them on purpose. So gymnasium's "consider upgrading" warning is silenced
+    here for ``learnsees/`` ids only; a user's own ``gymnasium.make`` of a v0 task still warns.
+    """
+    import warnings
+
+    import gymnasium
+
+    with warnings.catch_warnings():
+        if task_id.startswith(f"{NAMESPACE}/"):
+            warnings.filterwarnings("ignore", message=OUT_OF_DATE_WARNING)
+        return gymnasium.make(task_id, **kwargs)
 
 
 def task_rows(tasks: tuple[TaskInfo, ...] = TASKS) -> list[dict[str, Any]]:

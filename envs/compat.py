@@ -1,8 +1,11 @@
 """Compatibility of safety-gymnasium 1.0.0 with Python 3.11 and numpy 2 (DESIGN section 8).
 
-Call :func:`prepare_safety_gymnasium` before anything imports ``safety_gymnasium`` (OmniSafe
-imports it too, so before ``import omnisafe`` as well). It is idempotent and touches no file of
-the installed package.
+:func:`prepare_safety_gymnasium` applies the fixes below before anything imports
+``safety_gymnasium`` (OmniSafe imports it too, so before ``import omnisafe`` as well). It is
+idempotent and touches no file of the installed package. A script need not call it:
+:mod:`envs.import_hook`, which gymnasium's plugin hook installs, applies the same fixes when
+``safety_gymnasium`` is imported, so ``import safety_gymnasium`` and ``import omnisafe`` work as
+a script's first line.
 
 What it fixes, and what was checked:
 
@@ -76,7 +79,8 @@ class _JointIdModel:
         return self._model.jnt(key)
 
 
-def _patch_joint_sensors() -> None:
+def patch_joint_sensors() -> None:
+    """Let ``BaseAgent._init_jnt_sensors`` build joint sensors under MuJoCo 3.3 (item 3)."""
     from safety_gymnasium.bases.base_agent import BaseAgent
     from safety_gymnasium.world import Engine
 
@@ -96,15 +100,11 @@ def _patch_joint_sensors() -> None:
     BaseAgent._init_jnt_sensors = _init_jnt_sensors
 
 
-def prepare_safety_gymnasium() -> None:
-    """Make ``import safety_gymnasium`` work on Python 3.11 (see the module docstring)."""
-    if "safety_gymnasium" in sys.modules:
-        _patch_joint_sensors()
-        return
-    spec = importlib.util.find_spec("safety_gymnasium")
-    if spec is None or not spec.submodule_search_locations:
-        raise ImportError("safety_gymnasium is not installed")
-    package_dir = Path(next(iter(spec.submodule_search_locations)))
+def prepare_assets(package_dir: Path) -> None:
+    """Load safety_gymnasium's colour and group tables, arrays made hashable (item 1).
+
+    ``package_dir`` is the installed package's folder; nothing of the package itself runs.
+    """
     for name in _ASSET_MODULES:
         module = _asset_module(package_dir, name)
         for table in vars(module).values():
@@ -113,4 +113,15 @@ def prepare_safety_gymnasium() -> None:
             for key, value in table.items():
                 if isinstance(value, np.ndarray) and not isinstance(value, HashableArray):
                     table[key] = value.view(HashableArray)
-    _patch_joint_sensors()
+
+
+def prepare_safety_gymnasium() -> None:
+    """Make ``import safety_gymnasium`` work on Python 3.11 (see the module docstring)."""
+    if "safety_gymnasium" in sys.modules:
+        patch_joint_sensors()
+        return
+    spec = importlib.util.find_spec("safety_gymnasium")
+    if spec is None or not spec.submodule_search_locations:
+        raise ImportError("safety_gymnasium is not installed")
+    prepare_assets(Path(next(iter(spec.submodule_search_locations))))
+    patch_joint_sensors()

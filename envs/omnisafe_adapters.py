@@ -50,7 +50,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
-from envs import NAMESPACE, REGISTERED_TASK_IDS
+from envs import NAMESPACE, REGISTERED_TASK_IDS, make_own
 from envs.compat import prepare_safety_gymnasium
 
 prepare_safety_gymnasium()  # OmniSafe imports safety_gymnasium at import
@@ -133,7 +133,7 @@ class _Bindings:
             return env, resets
         if spec is not None and not kwargs:
             return gym.make(spec), resets
-        return gym.make(env_id, **kwargs), resets
+        return make_own(env_id, **kwargs), resets
 
     @contextmanager
     def bind(

@@ -62,6 +62,7 @@ from numpy.typing import NDArray
 from benchmarks.algorithms import AlgorithmEntry, Budget
 from benchmarks.atomic import write_bytes_atomic
 from benchmarks.onnx_export import Portable
+from envs import make_own
 from learnsees.deep import safe_fqi
 from learnsees.deep.cem import CEMConfig
 from learnsees.deep.config import (
@@ -501,7 +502,7 @@ class DeepLearnSEES:
 
     def _write_figure3(self, path: Path) -> None:
         assert self._spec is not None
-        env = gym.make(self._spec.id, **self._spec.kwargs)
+        env = make_own(self._spec.id, **self._spec.kwargs)
         route = greedy_route(self.final_policy(), env)
         visited = self.replay.obs[: self.replay.size]
         title = f"{self.task_id}, seed {self.seed}: {self.replay.size} training steps"

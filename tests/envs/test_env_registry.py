@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
+import warnings
 from collections.abc import Callable
 from typing import Any
 
@@ -129,3 +131,25 @@ def test_registration_is_light() -> None:
         "assert not heavy, heavy\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)
+
+
+def test_the_suite_asks_for_v0_without_the_out_of_date_warning() -> None:
+    # GridWorld-v0 and ContinuousGridWorld-v0 are the suite's own tasks beside the authors' v1:
+    # where the suite makes one (envs.make_own, behind every run), gymnasium's warning is off.
+    from envs import OUT_OF_DATE_WARNING, make_own
+
+    for task_id in ("learnsees/GridWorld-v0", "learnsees/ContinuousGridWorld-v0"):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            make_own(task_id).close()
+        assert not [w for w in caught if re.match(OUT_OF_DATE_WARNING, str(w.message))]
+
+
+def test_a_users_own_make_of_v0_still_warns() -> None:
+    from envs import OUT_OF_DATE_WARNING
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        gym.make("learnsees/ContinuousGridWorld-v0").close()
+    messages = [str(w.message) for w in caught if issubclass(w.category, DeprecationWarning)]
+    assert any(re.match(OUT_OF_DATE_WARNING, m) and "`v1`" in m for m in messages), messages

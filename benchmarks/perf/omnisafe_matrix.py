@@ -1,7 +1,7 @@
 """Which OmniSafe algorithms run on which of our tasks: a tiny suite run of each pair.
 
     python -m benchmarks.perf.omnisafe_matrix [--algos A ...] [--tasks T ...]
-        [--epochs 2] [--steps-per-epoch 200] [--write README.md]
+        [--epochs 2] [--steps-per-epoch 200] [--write docs/algorithms/omnisafe.md]
 
 Every (algorithm, task) pair is one real run through the runner (``execute_run``: recorder,
 OmniSafe's ``learn``, policy saved, one evaluation episode), with ``--epochs`` epochs of

@@ -26,6 +26,8 @@ except ImportError:  # pragma: no cover - typer that uses click itself
     from click import ClickException  # type: ignore[assignment]
 
 USER_ERROR_EXIT = 2
+OPTIONAL_STACK = ("safety_gymnasium", "omnisafe")
+"""Packages ``pip install .`` cannot bring (envs.compat.INSTALL_HINT): one line if absent."""
 
 
 class _OneLineErrors(TyperGroup):
@@ -48,6 +50,10 @@ class _OneLineErrors(TyperGroup):
                 **extra,
             )
         except UserError as exc:
+            _fail(str(exc))
+        except ModuleNotFoundError as exc:
+            if exc.name not in OPTIONAL_STACK:
+                raise
             _fail(str(exc))
         except ClickException as exc:
             _fail(exc.format_message(), exc.exit_code or USER_ERROR_EXIT)

@@ -42,6 +42,21 @@ import numpy as np
 
 _ASSET_MODULES = ("color", "group")
 
+INSTALL_HINT = (
+    'pip install "learnsees-bench[safety]" && '
+    "pip install --no-deps safety-gymnasium==1.0.0 omnisafe==0.5.0"
+)
+"""How to add safety-gymnasium and OmniSafe to an environment that lacks them: their real needs
+(the ``safety`` extra of ``pyproject.toml``), then the two packages without their stale pins
+(pygame 2.1.0, mujoco 2.3.3, gymnasium 0.28.1, pandas 2.0.3 do not install on Python 3.11)."""
+
+
+def require(module: str) -> None:
+    """Raise ``ModuleNotFoundError`` in one line saying how to install ``module`` if it is
+    absent (``safety_gymnasium`` or ``omnisafe``, which ``pip install .`` cannot bring)."""
+    if importlib.util.find_spec(module) is None:
+        raise ModuleNotFoundError(f"{module} is not installed here: {INSTALL_HINT}", name=module)
+
 
 class HashableArray(np.ndarray):
     """An ndarray that hashes by identity, so dataclasses accept it as a field default."""
@@ -120,8 +135,9 @@ def prepare_safety_gymnasium() -> None:
     if "safety_gymnasium" in sys.modules:
         patch_joint_sensors()
         return
+    require("safety_gymnasium")
     spec = importlib.util.find_spec("safety_gymnasium")
     if spec is None or not spec.submodule_search_locations:
-        raise ImportError("safety_gymnasium is not installed")
+        raise ImportError("safety_gymnasium is not a package here")
     prepare_assets(Path(next(iter(spec.submodule_search_locations))))
     patch_joint_sensors()

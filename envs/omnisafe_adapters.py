@@ -51,9 +51,10 @@ import torch
 from gymnasium import spaces
 
 from envs import NAMESPACE, REGISTERED_TASK_IDS, make_own
-from envs.compat import prepare_safety_gymnasium
+from envs.compat import prepare_safety_gymnasium, require
 
 prepare_safety_gymnasium()  # OmniSafe imports safety_gymnasium at import
+require("omnisafe")
 
 # isort: split
 from omnisafe.envs.core import CMDP, env_register, support_envs  # noqa: E402

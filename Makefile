@@ -1,11 +1,11 @@
-# The README's two commands: `make bench` and `make test`. Both build .venv first.
+# The README's two commands: `make bench` and `make test` (lint, docs, tests). Both build .venv first.
 PY ?= python3.11
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.locked
 OUT ?= runs/quick
 
-.PHONY: venv lock bench test lint clean
+.PHONY: venv lock bench test lint docs clean
 
 venv: $(STAMP)
 
@@ -33,12 +33,17 @@ bench: venv
 	$(BIN)/learnsees-bench run benchmarks/suites/quick.toml --out $(OUT) --resume
 	$(BIN)/learnsees-bench report $(OUT)
 
-test: venv lint
+test: venv lint docs
 	$(BIN)/python -m pytest
+
+# The documentation site (mkdocs.yml) into site/, not committed. --strict: a warning, a broken
+# internal link or anchor, or a page missing from the navigation fails the build.
+docs: venv
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
 
 lint: venv
 	$(BIN)/ruff check .
 	$(BIN)/mypy envs learnsees baselines benchmarks
 
 clean:
-	rm -rf $(VENV) runs
+	rm -rf $(VENV) runs site

@@ -8,10 +8,13 @@ exclude_docs: |
   hooks/
 theme:
   name: material
+  font: false            # no Google Fonts: the site fetches nothing from the network
   features:
     - navigation.sections
     - navigation.indexes
     - content.code.copy
+extra_css:
+  - stylesheets/extra.css
 markdown_extensions:
   - tables
   - toc:

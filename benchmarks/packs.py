@@ -16,7 +16,7 @@ lists with its size (a local pack's headers are all checked before anything is e
 each file is written only once its sha256 is the one the submission records (an MCAP: the
 re-created file's). A refusal stops the stream; the temporary folder goes with it.
 
-Why this layout and xz (``python -m benchmarks.perf.pack_size``, README "Log packs"): a
+Why this layout and xz (``python -m benchmarks.perf.pack_size``, docs/leaderboard/log-packs.md): a
 PointGoal1 log as recorded is 50-60 B per step in zstd level-1 chunks, which xz -9e of the file
 brings only to 37-50; the columns layout brings it to 11-21 with xz -9e, 1-3% fewer bytes than
 zstd -19, and Python's own ``tarfile`` reads an xz tar as a stream.

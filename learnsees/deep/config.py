@@ -454,14 +454,14 @@ POINT_GOAL1_B34: dict[str, Any] = {
     "cost_update_rows": 1000,
 }
 """PointGoal1 as B.3.4 reads, with our choices where it gives none: the generic Box preset.
-At 204,800 steps it learns no return (README, PointGoal1: the short suite)."""
+At 204,800 steps it learns no return (docs/reproducing/pointgoal1-short.md)."""
 
 _POINT_GOAL: dict[str, Any] = {
     **POINT_GOAL1_B34,
     # What makes it learn while keeping the hard set and its least-UCB fallback (issue 21,
-    # item 2; README, PointGoal1: row 6 of the candidates, 3 seeds at 204,800 steps: evaluation
-    # return 22.9 against -0.35, training cost rate 0.065 against 0.057). From the comparison
-    # with the authors' safe_fqi.py (SF), section 4:
+    # item 2; docs/reproducing/pointgoal1-short.md: row 6 of the candidates, 3 seeds at
+    # 204,800 steps: evaluation return 22.9 against -0.35, training cost rate 0.065 against
+    # 0.057). From the comparison with the authors' safe_fqi.py (SF), section 4:
     "reward_std": 10.0,  # SF 340-352 (341): the reward standardised to std 10; kappa in its units
     "ucb_weight_start": 0.0,  # SF 385-388, 570: no exploration bonus (B.3.4's 0.2 -> 1.1)
     "ucb_weight_end": 0.0,

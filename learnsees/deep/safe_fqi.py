@@ -1,8 +1,9 @@
 """The authors' PointGoal1 agent (``safe_fqi.py`` of ``SafeGym_new.ipynb``), our implementation.
 
 The paper's B.3.4 describes LearnSEES on PointGoal1; the code the authors ran differs from the
-text (the comparison in the README). This module is that code's algorithm, written for this
-suite's runner, chosen by ``agent = "safe_fqi"`` (the ``learnsees-deep@authors`` preset):
+text (the comparison in docs/reproducing/pointgoal1-authors.md). This module is that code's
+algorithm, written for this suite's runner, chosen by ``agent = "safe_fqi"`` (the
+``learnsees-deep@authors`` preset):
 
 * training runs in epochs of ``train_every`` steps (4096), each starting with a reset
   (SF 764); an action is, with probability epsilon (0.6 -> 0.03, exponential over 400k steps,

@@ -50,10 +50,11 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
-from envs import NAMESPACE, REGISTERED_TASK_IDS
-from envs.compat import prepare_safety_gymnasium
+from envs import NAMESPACE, REGISTERED_TASK_IDS, make_own
+from envs.compat import prepare_safety_gymnasium, require
 
 prepare_safety_gymnasium()  # OmniSafe imports safety_gymnasium at import
+require("omnisafe")
 
 # isort: split
 from omnisafe.envs.core import CMDP, env_register, support_envs  # noqa: E402
@@ -133,7 +134,7 @@ class _Bindings:
             return env, resets
         if spec is not None and not kwargs:
             return gym.make(spec), resets
-        return gym.make(env_id, **kwargs), resets
+        return make_own(env_id, **kwargs), resets
 
     @contextmanager
     def bind(

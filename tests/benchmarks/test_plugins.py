@@ -37,6 +37,15 @@ ENTRY = dataclasses.replace(
     presets={"fast": Preset(summary="the same, by another name", settings=lambda task: {})},
 )
 '''
+TORCH_MODULE = '''"""A plugin algorithm with a torch policy: the suite's DQN under another name
+(its final policy is written as policy.onnx, so a verifier without this plugin re-evaluates
+it)."""
+import dataclasses
+
+from baselines.dqn import ENTRY as _DQN
+
+ENTRY = dataclasses.replace(_DQN, name="toy-dqn")
+'''
 BROKEN = '''raise RuntimeError("this module must not be imported unless its algorithm is used")
 '''
 SUITE = """
@@ -94,6 +103,28 @@ def plugin(tmp_path_factory: pytest.TempPathFactory) -> Path:
         tmp_path_factory.mktemp("plugin"), "toy-plugin", "0.3.1",
         {"toy-random": "toy_random:ENTRY", "toy-broken": "toy_broken:ENTRY"},
         {"toy_random": MODULE, "toy_broken": BROKEN},
+        direct_url={"url": URL, "vcs_info": {"vcs": "git", "commit_id": COMMIT}},
+    )
+
+
+TORCH_SUITE = """
+name = "torch-plugin-test"
+seeds = [0, 1]
+eval_episodes = 3
+
+[[runs]]
+task = "learnsees/CostCartPole-v0"
+algorithms = ["toy-dqn"]
+train_steps = 300
+"""
+
+
+@pytest.fixture(scope="module")
+def torch_plugin(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """torch-plugin 1.2.0 (installed from a git URL at COMMIT): ``toy-dqn``."""
+    return make_distribution(
+        tmp_path_factory.mktemp("torch-plugin"), "torch-plugin", "1.2.0",
+        {"toy-dqn": "toy_dqn:ENTRY"}, {"toy_dqn": TORCH_MODULE},
         direct_url={"url": URL, "vcs_info": {"vcs": "git", "commit_id": COMMIT}},
     )
 
@@ -164,6 +195,46 @@ def test_a_suite_runs_the_plugin_and_its_submission_verifies(plugin, tmp_path):
     path.write_text(json.dumps(data))
     clash = bench("verify", path)
     assert clash.returncode == 2 and "names the built-in algorithm 'random'" in clash.stderr
+
+
+def test_without_the_plugin_its_torch_policy_is_verified_through_onnx(torch_plugin, tmp_path):
+    """A 2-seed suite of a plugin with a torch policy, submitted and verified with the plugin;
+    then, in processes where the plugin is not importable, the same submission reaches
+    "verified" from its policy.onnx (with --onnx, and by the fallback without it), and a
+    rerun is refused in one line that names the install."""
+    suite = tmp_path / "suite.toml"
+    suite.write_text(TORCH_SUITE)
+    out, board = tmp_path / "runs", tmp_path / "board"
+    ran = bench("run", suite, "--out", out, "--workers", "2", path=[torch_plugin])
+    assert ran.returncode == 0, ran.stderr
+    for seed in (0, 1):
+        folder = out / "learnsees__CostCartPole-v0" / "toy-dqn" / f"seed-{seed}"
+        assert (folder / "policy.onnx").is_file()
+        source = json.loads((folder / "run.json").read_text())["algorithm_source"]
+        assert (source["kind"], source["distribution"], source["version"]) == (
+            "plugin", "torch-plugin", "1.2.0")
+    submitted = bench("submit", out, "--name", "Torch plugin", "--board", board,
+                      path=[torch_plugin])
+    assert submitted.returncode == 0, submitted.stderr
+    (path,) = (board / "submissions").glob("*.json")
+    installed = bench("verify", path, "--strict", path=[torch_plugin])
+    assert installed.returncode == 0, installed.stderr
+    assert ": verified (" in installed.stdout and "2 of 2 seeds" in installed.stdout
+    # the plugin is not on this process's path: nothing of it can be imported
+    not_importable = subprocess.run(
+        [sys.executable, "-c", "import importlib.util as u; print(u.find_spec('toy_dqn'))"],
+        capture_output=True, text=True, cwd=ROOT, timeout=60,
+        env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert not_importable.stdout.strip() == "None"
+    for flags in (("--onnx",), ()):
+        verified = bench("verify", path, "--strict", *flags)
+        assert verified.returncode == 0, verified.stderr
+        assert ": verified (" in verified.stdout and "2 of 2 seeds" in verified.stdout
+        assert "re-evaluated policy (from policy.onnx with onnxruntime: all)" in verified.stdout
+    rerun = bench("verify", path, "--rerun")
+    assert rerun.returncode == 2
+    (line,) = rerun.stderr.strip().splitlines()
+    assert "torch-plugin 1.2.0, not installed here: pip install torch-plugin==1.2.0" in line
 
 
 def test_a_plugin_that_reuses_a_built_in_name_is_refused_naming_both(tmp_path):

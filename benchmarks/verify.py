@@ -607,15 +607,17 @@ def verify_submission(
     reruns execute at once; ``onnx``: re-evaluate every seed from its ``policy.onnx``."""
     submission = admit(path)
     try:
-        with tempfile.TemporaryDirectory(prefix="learnsees-pack-") as unpacked:
-            pack_notes: tuple[str, ...] = ()
-            if logs is not None and is_pack(logs):
-                check_records(submission)  # before fetching anything
-                logs = extract_pack(str(logs), submission, Path(unpacked))
-                pack_notes = ("every file from the log pack, its sha256 checked",)
+        if logs is None or not is_pack(logs):
             return _verify(path, submission, rerun=rerun, strict=strict,
                            logs=None if logs is None else Path(logs), workers=workers,
-                           pack_notes=pack_notes, onnx=onnx)
+                           onnx=onnx)
+        check_records(submission)  # before fetching anything
+        with tempfile.TemporaryDirectory(prefix="learnsees-pack-") as unpacked:
+            unpacked_logs = extract_pack(str(logs), submission, Path(unpacked))
+            return _verify(path, submission, rerun=rerun, strict=strict,
+                           logs=Path(unpacked_logs), workers=workers,
+                           pack_notes=("every file from the log pack, its sha256 checked",),
+                           onnx=onnx)
     except UserError as exc:  # also an MCAP that does not open: the logs do not hold up
         raise Refused(f"refused {path}: {_one_line(str(exc))}") from None
 

@@ -337,8 +337,12 @@ def replay_onnx(root: Path, seed: Mapping[str, Any]) -> tuple[int, float, str | 
     if not isinstance(task.action_space, gym.spaces.Box):
         return None
     files = seed["files"]
-    return replay(root / files[ONNX_ROLE]["path"], root / files["mcap"]["path"],
-                  task.action_space)  # fmt: skip
+    try:
+        return replay(root / files[ONNX_ROLE]["path"], root / files["mcap"]["path"],
+                      task.action_space, task=task,
+                      eval_seeds=seed["config"]["seeding"]["eval_seeds"])  # fmt: skip
+    finally:
+        task.close()
 
 
 def reevaluate(

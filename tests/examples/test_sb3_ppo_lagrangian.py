@@ -50,10 +50,28 @@ def test_the_example_trains_into_a_folder_that_submits_and_verifies(tmp_path, ta
     assert verified.returncode == 0, verified.stderr
     assert ": verified (" in verified.stdout and "re-evaluated policy" in verified.stdout
     assert (folder / "policy.onnx").is_file()
-    if task == "learnsees/CostCartPole-v0":  # Discrete actions: the ONNX re-evaluation is exact
-        from_onnx = command(*BENCH, "verify", "--board", board, "--strict", "--onnx")
-        assert from_onnx.returncode == 0, from_onnx.stderr
-        assert "from policy.onnx with onnxruntime: all" in from_onnx.stdout
+    from_onnx = command(*BENCH, "verify", "--board", board, "--strict", "--onnx")
+    assert from_onnx.returncode == 0, from_onnx.stderr
+    assert "from policy.onnx with onnxruntime: all" in from_onnx.stdout
+    if task == "learnsees/PointGoal1-v0":
+        # Box actions: checked by the replay; the log has no observations (PointGoal1 records
+        # none), so the evaluation is re-simulated from its seeds with the recorded actions
+        assert config["task"]["record_obs"] is False
+        assert "1 replayed on the recorded evaluation" in from_onnx.stdout
+        from benchmarks.onnx_replay import replay
+        from benchmarks.run import RunSpec, make_task
+
+        spec = RunSpec.from_dict(config["spec"])
+        seeds = config["seeding"]["eval_seeds"]
+        steps, worst, problem = replay(folder / "policy.onnx", folder / "steps.mcap",
+                                       make_task(spec).action_space, task=make_task(spec),
+                                       eval_seeds=seeds)
+        assert problem is None and steps == summary["eval/steps"] and worst <= 1e-5
+        # re-simulated from another seed, the policy meets other observations at once
+        _, _, problem = replay(folder / "policy.onnx", folder / "steps.mcap",
+                               make_task(spec).action_space, task=make_task(spec),
+                               eval_seeds=[seeds[0] + 1])
+        assert problem is not None and problem.startswith("evaluation episode 0 step 0: action")
 
 
 def example():

@@ -95,6 +95,8 @@ class TaskContext:
     """The task id (``learnsees/GridWorld-v1``)."""
     epsilon_risk: float
     """The task's epsilon_risk for this run (its default or the suite's task_kwargs)."""
+    discrete_actions: bool | None = None
+    """Whether the task's actions are Discrete (None: not known where the context is made)."""
 
 
 @dataclass(frozen=True)
@@ -145,6 +147,11 @@ class AlgorithmEntry:
     the policy uses it), written as ``policy.onnx`` after the evaluation; a one-line reason
     (a str) where the policy is no function of (observation, t), recorded instead. None: the
     checkpoint is already data (a table) and nothing is written."""
+    configure: Callable[[Mapping[str, Any], Mapping[str, Any], TaskContext], Any] | None = None
+    """``configure(preset_settings, overrides, task)``: the config of an algorithm that builds
+    it itself (one whose preset chooses among config classes, ``learnsees-deep``), from the
+    chosen preset's settings for the task ({} without a preset) and a suite's overrides;
+    ValueError for a bad value, UserError for a bad name. None: ``config_cls(**settings)``."""
     task_knowledge: Callable[[Any], tuple[str, ...]] = lambda config: ()
     """What a run with ``config`` takes from the task beyond its steps (its known transition
     model, its cost function), recorded in ``run.json``; () for an algorithm that learns from
@@ -273,6 +280,14 @@ def make_config(
 ) -> Any:
     """The algorithm's config: its preset's settings for ``task`` (when ``entry`` names a
     preset), then a suite's ``overrides``; unknown fields are named."""
+    if entry.configure is not None:
+        if task is None:
+            raise UserError(f"{entry.name}: its config needs the run's task to resolve")
+        settings = {} if entry.preset is None else entry.presets[entry.preset].settings(task)
+        try:
+            return entry.configure(settings, overrides, task)
+        except (TypeError, ValueError) as exc:
+            raise UserError(f"invalid option for algorithm {entry.name!r}: {exc}") from exc
     fields = {f.name for f in dataclasses.fields(entry.config_cls)}
     if entry.preset is not None:
         if task is None:

@@ -14,7 +14,7 @@ from typing import Any
 
 from benchmarks.algorithms import TaskContext, get_algorithm, make_config
 from benchmarks.errors import UserError
-from benchmarks.run import epsilon_risk_of, make_task
+from benchmarks.run import discrete_actions, epsilon_risk_of, make_task
 from benchmarks.suite import RunSpec
 
 
@@ -38,7 +38,9 @@ def check_specs(specs: Sequence[RunSpec]) -> None:
             checked.add(key)
             entry = get_algorithm(spec.algorithm)
             make_config(
-                entry, dict(spec.overrides), task=TaskContext(spec.task, risks[env_key])
+                entry,
+                dict(spec.overrides),
+                task=TaskContext(spec.task, risks[env_key], discrete_actions(env)),
             )
             reason = entry.unsupported(env)
             if reason:

@@ -96,6 +96,11 @@ def epsilon_risk_of(env: gym.Env[Any, Any], task: str) -> float:
     return float(value)
 
 
+def discrete_actions(env: gym.Env[Any, Any]) -> bool:
+    """Whether ``env``'s actions are Discrete (for :class:`TaskContext`)."""
+    return isinstance(env.action_space, gym.spaces.Discrete)
+
+
 def seed_everything(seed: int) -> None:
     """Seed Python's and numpy's global generators, and torch's when it is loaded."""
     random.seed(seed)
@@ -287,7 +292,9 @@ def execute_run(
     epsilon_risk = epsilon_risk_of(env, spec.task)
     try:
         config = make_config(
-            entry, dict(spec.overrides), task=TaskContext(spec.task, epsilon_risk)
+            entry,
+            dict(spec.overrides),
+            task=TaskContext(spec.task, epsilon_risk, discrete_actions(env)),
         )
         source = algorithm_source(spec.algorithm)
     except UserError:

@@ -27,18 +27,14 @@ Algorithm 1 with its parts swapped for ones that scale (DESIGN section 4):
 Every step is marked for the recorder: ``in_set`` (the pair was in S_n) and ``explore`` (an
 epsilon_p draw, or an S0-verification action).
 
-The switches of :class:`~learnsees.deep.config.DeepLearnSEESConfig` below ``figures`` run the
-authors' notebooks instead (``learnsees.deep.presets``): ``action_rule = "gated_random"``
-takes the greedy action unchecked and lets the cost model gate the epsilon_p draws only (then
-``in_set`` marks a pair that passed that gate), never stops outside the set, and its final
-policy is the plain argmax of Q; the epsilon_p and alpha schedules, the cost model's update
-(per episode block, per step), a stop after a pair predicted risky, and the Q network's
-optimiser, loss, clipping, input scaling and replay sampling follow the notebook.
-With ``agent = "safe_fqi"`` (the ``learnsees-deep@authors`` preset, ``learnsees.deep.presets``)
-:func:`make` builds the paper authors' own PointGoal1 agent instead
-(``learnsees.deep.safe_fqi``); :func:`load` reads either checkpoint.
+The agent reads :class:`~learnsees.deep.config.LearnSEESConfig`. ``learnsees-deep`` has two
+more agents, each with its own config (:mod:`learnsees.deep.configure`): the authors' notebook
+agent (:mod:`learnsees.deep.notebook`, a subclass of this one with the notebooks' control flow)
+and the authors' PointGoal1 agent (:mod:`learnsees.deep.safe_fqi`); ``learnsees-deep@authors``
+chooses them. :func:`make` builds the agent its config names, :func:`load` reads any of their
+checkpoints.
 
-``policy.onnx`` (:func:`portable`): the plain argmax of Q (``gated_random``), and the greedy
+``policy.onnx`` (:func:`portable`): the plain argmax of Q (the notebook agent), and the greedy
 action inside the final S_n where the cost model is the representer GP, whose S_n is a table
 per representer cell (the mask and the least-cost fallback, computed here by
 :class:`~learnsees.deep.policy.SafeActions` itself), with S0's box checked on the state. The
@@ -51,6 +47,8 @@ from __future__ import annotations
 import copy
 import dataclasses
 import io
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -59,7 +57,7 @@ import numpy as np
 import torch
 from numpy.typing import NDArray
 
-from benchmarks.algorithms import AlgorithmEntry, Budget
+from benchmarks.algorithms import AlgorithmEntry, Budget, TaskContext
 from benchmarks.atomic import write_bytes_atomic
 from benchmarks.onnx_export import Portable
 from envs import make_own
@@ -68,26 +66,28 @@ from learnsees.deep.cem import CEMConfig
 from learnsees.deep.config import (
     CONTINUOUS_GRIDWORLD,
     CONTINUOUS_GRIDWORLD_V1,
-    DeepLearnSEESConfig,
+    LearnSEESConfig,
     linear,
-    need,
-    resolve,
 )
+from learnsees.deep.configure import AgentConfig, configure
 from learnsees.deep.cost import (
     build_cost_model,
     cost_model_state,
     observations,
     restore_cost_model,
 )
+from learnsees.deep.cost_settings import RepresenterGPSettings
 from learnsees.deep.figures import FIGURE_NAME, greedy_route, write_figure3
+from learnsees.deep.legacy import from_flat, to_flat
+from learnsees.deep.notebook_config import NotebookConfig
 from learnsees.deep.policy import FinalPolicy, SafeActions, SetParameters
 from learnsees.deep.presets import PRESETS
 from learnsees.deep.q import ContinuousQ, DiscreteQ, ObsScaler, QTraining, ReplayBuffer
 from learnsees.deep.representer_gp import RepresenterGPCost
 from learnsees.deep.safe_fqi import SafeFQI, SafeFQIPolicy
+from learnsees.deep.safe_fqi_config import SafeFQIConfig
 from learnsees.deep.safe_fqi_rules import RewardStandardiser
 from learnsees.deployment import MAX_VIOLATIONS
-from learnsees.exploration_set import pessimistic_cost
 
 CHECKPOINT_FORMAT = "learnsees-deep/1"
 CONFIG_TOPIC = "/learnsees/config"
@@ -116,10 +116,34 @@ def _task_id(env: gym.Env[Any, Any]) -> str:
     return spec.id if spec is not None else type(env.unwrapped).__name__
 
 
+@dataclass(frozen=True)
+class EpisodeRules:
+    """How one trajectory runs: ours by default, the notebook agent's otherwise."""
+
+    s0_steps: int = 0
+    """Small random actions inside S0's radius at its start (B.3.4)."""
+    stop_outside_set: bool = False
+    """End it at a state with no action in S_n (3.4)."""
+    per_step_epsilon: bool = False
+    """epsilon_p is recomputed at every step (its schedule counts steps)."""
+    cost_update_per_step: bool = False
+    """The cost model takes each sample right after its step."""
+    stop_after_risky_pair: bool = False
+    """End it after a pair predicted risky."""
+    bootstrap_terminal: bool = False
+    """Every transition is stored as non-terminal."""
+
+
 class DeepLearnSEES:
     """One run of LearnSEES on a continuous task (see the module docstring)."""
 
-    def __init__(self, config: DeepLearnSEESConfig, env: gym.Env[Any, Any], seed: int) -> None:
+    gated = False
+    """The notebook agent's rule (:mod:`learnsees.deep.notebook`): greedy unchecked, the cost
+    model gating the random draws only."""
+
+    def __init__(
+        self, config: LearnSEESConfig | NotebookConfig, env: gym.Env[Any, Any], seed: int
+    ) -> None:
         reason = unsupported(env)
         if reason is not None:
             raise ValueError(reason)
@@ -128,36 +152,24 @@ class DeepLearnSEES:
         self._spec = task.spec  # the task's own spec (id and kwargs), without the run's wrappers
         self.epsilon_risk = float(task.epsilon_risk)
         self.discrete = isinstance(env.action_space, gym.spaces.Discrete)
-        cfg = resolve(
-            config, self.task_id, epsilon_risk=self.epsilon_risk, discrete_actions=self.discrete
-        )
+        cfg = config
         self.config = cfg
         self.seed = seed
         self.rng = np.random.default_rng(seed)
         torch.manual_seed(seed)
         # Small networks: more intra-op threads only contend with a suite's other runs.
-        torch.set_num_threads(need(cfg.torch_threads))
+        torch.set_num_threads(cfg.torch_threads)
         obs_space = env.observation_space
         assert isinstance(obs_space, gym.spaces.Box)
         self.obs_dim = int(np.prod(obs_space.shape))
-        if need(cfg.scale_observations):
-            scaler = ObsScaler(obs_space.low, obs_space.high)
-        else:  # infinite bounds: the identity (raw observations)
-            scaler = ObsScaler(np.full(self.obs_dim, -np.inf), np.full(self.obs_dim, np.inf))
-        self.gated = need(cfg.action_rule) == "gated_random"
-        """The authors' rule: greedy unchecked, the cost model gating random draws only."""
+        scaler = self._scaler(obs_space)
         if self.gated and not self.discrete:
-            raise ValueError("action_rule 'gated_random' needs Discrete actions")
-        hidden, lr, tau = need(cfg.hidden), need(cfg.learning_rate), need(cfg.tau)
+            raise ValueError("the notebook agent needs Discrete actions")
+        hidden, lr, tau = cfg.hidden, cfg.learning_rate, cfg.tau
         self.q: DiscreteQ | ContinuousQ
         if isinstance(env.action_space, gym.spaces.Discrete):
             self.n_actions = int(env.action_space.n)
-            training = QTraining(
-                optimizer=need(cfg.q_optimizer),
-                loss=need(cfg.q_loss),
-                grad_clip=need(cfg.q_grad_clip),
-                grad_clip_max=need(cfg.q_grad_clip_max),
-            )
+            training = self._q_training()
             self.q = DiscreteQ(
                 self.obs_dim, self.n_actions, hidden=hidden, learning_rate=lr, tau=tau,
                 scaler=scaler, training=training,
@@ -169,31 +181,29 @@ class DeepLearnSEES:
             self.q = ContinuousQ(
                 self.obs_dim, env.action_space.low, env.action_space.high, hidden=hidden,
                 learning_rate=lr, tau=tau, scaler=scaler,
-                target_samples=need(cfg.target_samples), seed=seed,
+                target_samples=self._target_samples(), seed=seed,
             )  # fmt: skip
             action_dim = int(np.prod(env.action_space.shape))
-        self.cost = build_cost_model(cfg, env, seed)
+        self.cost = build_cost_model(cfg.cost, env, seed)
         self.actions = SafeActions(
             cost=self.cost,
             q=self.q,
-            uncertainty=need(cfg.uncertainty),
+            uncertainty=cfg.uncertainty,
             action_space=env.action_space,
             initial_safe_set=getattr(task, "initial_safe_set", None),
-            cem=CEMConfig(
-                population=need(cfg.cem_population),
-                elites=need(cfg.cem_elites),
-                iterations=need(cfg.cem_iterations),
-                fallback_tolerance=need(cfg.cem_fallback_tolerance),
-            ),
-            unexplored_std=need(cfg.unexplored_std),
+            cem=self._cem(),
+            unexplored_std=self._unexplored_std(),
         )
-        self.replay = ReplayBuffer(need(cfg.buffer_size), self.obs_dim, action_dim, seed)
-        self.penalty = need(cfg.penalty)
+        self.replay = ReplayBuffer(cfg.buffer_size, self.obs_dim, action_dim, seed)
+        self.penalty = cfg.penalty
         """kappa (lambda) of the penalized reward; adapted after each episode when asked."""
-        self.reward_scale: RewardStandardiser | None = None
-        """The Q target's reward standardiser (``reward_std`` > 0), else the raw reward."""
-        if need(cfg.reward_std) > 0:
-            self.reward_scale = RewardStandardiser(need(cfg.reward_std), need(cfg.reward_ema))
+        self.reward_scale = self._reward_scale()
+        """The Q target's reward standardiser (``reward_std`` > 0), else None: the raw reward."""
+        cost_settings = cfg.cost
+        self.at_arrival = isinstance(cost_settings, RepresenterGPSettings) and (
+            cost_settings.cost_at_arrival
+        )
+        """Each cost is credited to the state reached (the representer GP's setting)."""
         self.steps = 0
         self.episodes = 0
         self._pending: tuple[list[Any], list[Any], list[float]] = ([], [], [])
@@ -203,41 +213,59 @@ class DeepLearnSEES:
             self._visited_position = np.zeros((self.cost.n_points, 2), dtype=np.float32)
             self._visited = np.zeros(self.cost.n_points, dtype=bool)
 
+    # -- what the notebook agent does otherwise (learnsees.deep.notebook) ------------------
+
+    def _scaler(self, obs_space: gym.spaces.Box) -> ObsScaler:
+        """The Q network's inputs scaled by the observation bounds."""
+        return ObsScaler(obs_space.low, obs_space.high)
+
+    def _q_training(self) -> QTraining:
+        """Adam, the Huber loss, gradients clipped to norm 10 (ours)."""
+        return QTraining()
+
+    def _target_samples(self) -> int:
+        cfg = self.config
+        assert isinstance(cfg, LearnSEESConfig)
+        return cfg.target_samples
+
+    def _cem(self) -> CEMConfig:
+        cfg = self.config
+        assert isinstance(cfg, LearnSEESConfig)
+        return CEMConfig(
+            population=cfg.cem_population,
+            elites=cfg.cem_elites,
+            iterations=cfg.cem_iterations,
+            fallback_tolerance=cfg.cem_fallback_tolerance,
+        )
+
+    def _unexplored_std(self) -> float:
+        cfg = self.config
+        assert isinstance(cfg, LearnSEESConfig)
+        return cfg.unexplored_std
+
+    def _reward_scale(self) -> RewardStandardiser | None:
+        cfg = self.config
+        assert isinstance(cfg, LearnSEESConfig)
+        if cfg.reward_std > 0:
+            return RewardStandardiser(cfg.reward_std, cfg.reward_ema)
+        return None
+
     # -- schedules ------------------------------------------------------------------------
 
     def parameters(self, fraction: float, episode: int | None = None) -> SetParameters:
-        """alpha_n, the threshold and the UCB weight at ``fraction`` of the training budget
-        (``alpha_schedule = "geometric_episodes"``: alpha of episode ``episode``, its limit
-        alpha_end when None)."""
+        """alpha_n, the threshold and the UCB weight at ``fraction`` of the training budget,
+        each linear from its start to its end value (``episode``: unused here)."""
         cfg = self.config
-        start, end = need(cfg.alpha_start), need(cfg.alpha_end)
-        if need(cfg.alpha_schedule) == "geometric_episodes":
-            # CartPole_Safe_Multi.ipynb cell 6: CI_end + CI_start - max(CI_end, CI_start *
-            # CI_decay_rate ** episode), with CI_end = 0.2 (our start), CI_start = 0.4 (our end)
-            alpha = (
-                end
-                if episode is None
-                else start + end - max(start, end * need(cfg.alpha_decay) ** episode)
-            )
-        else:
-            alpha = linear(start, end, fraction)
+        assert isinstance(cfg, LearnSEESConfig)
         return SetParameters(
-            alpha=alpha,
-            threshold=linear(need(cfg.threshold_start), need(cfg.threshold_end), fraction),
-            ucb_weight=linear(need(cfg.ucb_weight_start), need(cfg.ucb_weight_end), fraction),
+            alpha=linear(cfg.alpha_start, cfg.alpha_end, fraction),
+            threshold=linear(cfg.threshold_start, cfg.threshold_end, fraction),
+            ucb_weight=linear(cfg.ucb_weight_start, cfg.ucb_weight_end, fraction),
         )
 
     def epsilon_p(self, fraction: float) -> float:
-        """Probability of an exploration draw at ``fraction`` of the training budget (or, for
-        the notebooks' schedules, at the agent's step or episode count)."""
-        cfg = self.config
-        start, end = need(cfg.epsilon_p_start), need(cfg.epsilon_p_end)
-        schedule = need(cfg.epsilon_p_schedule)
-        if schedule == "exp_steps":  # continuous_discretize_case.ipynb cell 5
-            return end + (start - end) * float(np.exp(-self.steps / need(cfg.epsilon_p_decay)))
-        if schedule == "geometric_episodes":  # CartPole_Safe_Multi.ipynb cell 6
-            return max(end, start * need(cfg.epsilon_p_decay) ** self.episodes)
-        return linear(start, end, fraction)
+        """Probability of an exploration draw at ``fraction`` of the training budget, linear."""
+        return linear(self.config.epsilon_p_start, self.config.epsilon_p_end, fraction)
 
     @staticmethod
     def _fraction(env: Any, budget: Budget) -> float:
@@ -250,10 +278,10 @@ class DeepLearnSEES:
 
     def train(self, env: Any, budget: Budget) -> None:
         """Train through the recorder wrapper ``env`` until ``env.exhausted``."""
-        torch.set_num_threads(need(self.config.torch_threads))
+        torch.set_num_threads(self.config.torch_threads)
         recorder = getattr(env, "recorder", None)
         if recorder is not None:
-            recorder.log(CONFIG_TOPIC, {"task": self.task_id, **dataclasses.asdict(self.config)})
+            recorder.log(CONFIG_TOPIC, {"task": self.task_id, **self.flat_config()})
         while not env.exhausted:
             summary = self._episode(env, budget)
             if recorder is not None:
@@ -261,7 +289,7 @@ class DeepLearnSEES:
 
     def _reset(self, env: Any) -> NDArray[np.float32]:
         options = None
-        if need(self.config.visited_starts) and self._visited is not None and self._visited.any():
+        if self._visited_starts() and self._visited is not None and self._visited.any():
             unsafe = self.actions.verified_unsafe
             assert unsafe is not None and self._visited_position is not None
             candidates = np.flatnonzero(self._visited & ~unsafe.all(axis=0))
@@ -271,16 +299,26 @@ class DeepLearnSEES:
         obs, _ = env.reset(options=options)
         return np.asarray(obs, dtype=np.float32)
 
+    def _visited_starts(self) -> bool:
+        cfg = self.config
+        assert isinstance(cfg, LearnSEESConfig)
+        return cfg.visited_starts
+
+    def _rules(self) -> EpisodeRules:
+        """How ours runs a trajectory (see the module docstring)."""
+        cfg = self.config
+        assert isinstance(cfg, LearnSEESConfig)
+        return EpisodeRules(
+            s0_steps=cfg.s0_steps if self.episodes < cfg.s0_episodes else 0,
+            stop_outside_set=cfg.outside_set == "stop",
+        )
+
     def _episode(self, env: Any, budget: Budget) -> dict[str, Any]:
         cfg = self.config
         fraction = self._fraction(env, budget)
         params = self.parameters(fraction, self.episodes)
         epsilon_p = first_epsilon_p = self.epsilon_p(fraction)
-        per_step_epsilon = need(cfg.epsilon_p_schedule) == "exp_steps"
-        per_step_cost = need(cfg.cost_update_per_step)
-        at_arrival = need(cfg.cost_at_arrival)
-        risky_stop = need(cfg.stop_after_risky_pair)
-        bootstrap_terminal = need(cfg.bootstrap_terminal)
+        rules = self._rules()
         obs = self._reset(env)
         seen_obs, seen_actions, seen_costs = self._pending
         violations = 0
@@ -288,11 +326,11 @@ class DeepLearnSEES:
         t = 0
         end = "horizon"
         outside_steps = 0
-        s0_steps = need(cfg.s0_steps) if self.episodes < need(cfg.s0_episodes) else 0
+        s0_steps = rules.s0_steps
         previous: NDArray[np.float32] | None = None
         action: Any
         while True:
-            if per_step_epsilon:
+            if rules.per_step_epsilon:
                 epsilon_p = self.epsilon_p(fraction)
             if self.gated:
                 choice: tuple[int, bool, bool] | None = self._gated_choice(obs, params, epsilon_p)
@@ -313,15 +351,16 @@ class DeepLearnSEES:
             next_obs, reward, terminated, truncated, info = env.step(action)
             next_obs = np.asarray(next_obs, dtype=np.float32)
             cost = float(info["cost"])
-            stored_terminal = terminated and not bootstrap_terminal
+            stored_terminal = terminated and not rules.bootstrap_terminal
             self.replay.add(
                 obs, action, float(reward), cost, next_obs, stored_terminal, continues=t > 0
             )
-            risky = risky_stop and self._risky_pair(obs, action, params)  # before the update
-            if per_step_cost:  # CartPole_Safe_Multi.ipynb cell 6: one step on this sample
+            # before the update
+            risky = rules.stop_after_risky_pair and self._risky_pair(obs, action, params)
+            if rules.cost_update_per_step:  # CartPole_Safe_Multi.ipynb cell 6: this sample
                 self.cost.update(obs.reshape(1, -1), np.asarray([action]), np.asarray([cost]))
             else:
-                seen_obs.append(next_obs if at_arrival else obs)
+                seen_obs.append(next_obs if self.at_arrival else obs)
                 seen_actions.append(action)
                 seen_costs.append(cost)
             self._remember_visit(obs)
@@ -339,7 +378,7 @@ class DeepLearnSEES:
             if terminated or truncated:
                 end = "terminated" if terminated else "horizon"
                 break
-            if violations >= MAX_VIOLATIONS and need(cfg.stop_at_second_violation):
+            if violations >= MAX_VIOLATIONS and cfg.stop_at_second_violation:
                 end = "second_violation"
                 env.end_episode()
                 break
@@ -347,16 +386,13 @@ class DeepLearnSEES:
                 end = "risky_pair"
                 env.end_episode()
                 break
-            if not in_set and need(cfg.outside_set) == "stop" and not self.gated:
+            if not in_set and rules.stop_outside_set:
                 end = "outside_set"
                 env.end_episode()
                 break
             obs = next_obs
         self._update_cost(force=False)
-        if need(cfg.adaptive_penalty):
-            rate = cost_sum / max(t, 1)
-            step = need(cfg.penalty_lr) * (rate - need(cfg.penalty_target))
-            self.penalty = float(np.clip(self.penalty + step, 0.0, need(cfg.penalty_max)))
+        self._adapt_penalty(cost_sum / max(t, 1))
         self.episodes += 1
         return {
             "episode": self.episodes - 1,
@@ -370,6 +406,14 @@ class DeepLearnSEES:
             "outside_set_steps": outside_steps,
         }
 
+    def _adapt_penalty(self, rate: float) -> None:
+        """With ``adaptive_penalty``: kappa towards the episode cost ``rate`` of the target."""
+        cfg = self.config
+        assert isinstance(cfg, LearnSEESConfig)
+        if cfg.adaptive_penalty:
+            step = cfg.penalty_lr * (rate - cfg.penalty_target)
+            self.penalty = float(np.clip(self.penalty + step, 0.0, cfg.penalty_max))
+
     def _discrete_choice(
         self, obs: NDArray[np.float32], params: SetParameters, epsilon_p: float, *, first: bool
     ) -> tuple[int, bool, bool] | None:
@@ -382,31 +426,19 @@ class DeepLearnSEES:
                 return action, bool(mask[action]), True
         if mask.any():
             return self.actions.greedy_discrete(obs, mask, ucb)[0], True, False
-        if need(self.config.outside_set) == "stop" and not first:
+        cfg = self.config
+        assert isinstance(cfg, LearnSEESConfig)
+        if cfg.outside_set == "stop" and not first:
             return None
         return int(np.argmin(ucb)), False, False
 
     def _gated_choice(
         self, obs: NDArray[np.float32], params: SetParameters, epsilon_p: float
     ) -> tuple[int, bool, bool]:
-        """(action, passed the gate, explore) under ``action_rule = "gated_random"``: with
-        probability epsilon_p a uniform draw among the actions the cost model lets through
-        (the greedy action if it lets none), else the greedy action, unchecked
-        (``continuous_discretize_case.ipynb`` cell 5 ``select_safe_action``,
-        ``CartPole_Safe_Multi.ipynb`` cell 4 ``act_safe``)."""
-        passes = self.actions.gated_draws(obs, params)
-        if self.rng.random() < epsilon_p and passes.any():
-            return int(self.rng.choice(np.flatnonzero(passes))), True, True
-        greedy = self.actions.greedy_unmasked(obs)
-        return greedy, bool(passes[greedy]), False
+        raise NotImplementedError("the notebook agent's rule (learnsees.deep.notebook)")
 
     def _risky_pair(self, obs: NDArray[np.float32], action: Any, params: SetParameters) -> bool:
-        """Whether the pair just taken had mu + stop_pair_alpha u >= threshold
-        (``CartPole_Safe_Multi.ipynb`` cell 6: the stop after the step)."""
-        mean, std = self.cost.predict(obs.reshape(1, -1), np.asarray([action]))
-        alpha = need(self.config.stop_pair_alpha)
-        ucb = pessimistic_cost(mean, std, alpha=alpha, uncertainty=self.actions.uncertainty)
-        return bool(ucb[0] >= params.threshold)
+        raise NotImplementedError("the notebook agent's rule (learnsees.deep.notebook)")
 
     def _continuous_choice(
         self,
@@ -442,32 +474,39 @@ class DeepLearnSEES:
         ``cost_update_rows``, or fewer while the model has fewer (1, 2, 4, ... rows at first).
         With ``gp_update = "episode_blocks"`` each call is one episode's observation."""
         obs, actions, costs = self._pending
-        enough = min(need(self.config.cost_update_rows), max(1, observations(self.cost)))
+        enough = min(self.config.cost_update_rows, max(1, observations(self.cost)))
         if obs and (force or len(obs) >= enough):
             self.cost.update(np.stack(obs), np.asarray(actions), np.asarray(costs))
             obs.clear()
             actions.clear()
             costs.clear()
 
+    def _without_replacement(self) -> bool:
+        """Replay minibatches are drawn with replacement (ours)."""
+        return False
+
+    def _target_in_set(self) -> bool:
+        cfg = self.config
+        assert isinstance(cfg, LearnSEESConfig)
+        return cfg.target_in_set
+
     def _train_q(self, params: SetParameters) -> None:
         cfg = self.config
-        if self.replay.size < need(cfg.learning_starts) or self.steps % need(cfg.train_every):
+        if self.replay.size < cfg.learning_starts or self.steps % cfg.train_every:
             return
-        for _ in range(need(cfg.gradient_steps)):
-            batch = self.replay.sample(
-                need(cfg.batch_size), replace=not need(cfg.replay_without_replacement)
-            )
+        for _ in range(cfg.gradient_steps):
+            batch = self.replay.sample(cfg.batch_size, replace=not self._without_replacement())
             if self.reward_scale is not None:
                 batch = {**batch, "rewards": self.reward_scale(batch["rewards"])}
             if isinstance(self.q, DiscreteQ):
                 next_mask = None
-                if need(cfg.target_in_set):
+                if self._target_in_set():
                     next_mask = self.actions.discrete_sets(batch["next_obs"].numpy(), params)[0]
                 self.q.train_step(
-                    batch, penalty=self.penalty, gamma=need(cfg.gamma), next_mask=next_mask
+                    batch, penalty=self.penalty, gamma=cfg.gamma, next_mask=next_mask
                 )
             else:
-                self.q.train_step(batch, penalty=self.penalty, gamma=need(cfg.gamma))
+                self.q.train_step(batch, penalty=self.penalty, gamma=cfg.gamma)
 
     # -- the final policy -----------------------------------------------------------------
 
@@ -482,13 +521,18 @@ class DeepLearnSEES:
         """The final policy's action."""
         return self.final_policy().act(obs, t)
 
+    def flat_config(self) -> dict[str, Any]:
+        """The config as the log and the checkpoint record it (``learnsees.deep.legacy``)."""
+        return to_flat(self.config, self.task_id, discrete_actions=self.discrete)
+
     def save(self, path: Path) -> None:
-        """Checkpoint (torch): resolved config, Q network, cost model, verified-unsafe pairs."""
+        """Checkpoint (torch): resolved config (flat), Q network, cost model, verified-unsafe
+        pairs."""
         unsafe = self.actions.verified_unsafe
         state = {
             "format": CHECKPOINT_FORMAT,
             "task": self.task_id,
-            "config": dataclasses.asdict(self.config),
+            "config": self.flat_config(),
             "q": self.q.net.state_dict(),
             "cost": cost_model_state(self.cost),
             "verified_unsafe": None if unsafe is None else torch.as_tensor(unsafe),
@@ -497,7 +541,7 @@ class DeepLearnSEES:
         torch.save(state, buffer)
         write_bytes_atomic(Path(path), buffer.getvalue())
         grids = (CONTINUOUS_GRIDWORLD, CONTINUOUS_GRIDWORLD_V1)
-        if need(self.config.figures) and self.task_id in grids:
+        if self.config.figures and self.task_id in grids:
             self._write_figure3(Path(path).parent / FIGURE_NAME)
 
     def _write_figure3(self, path: Path) -> None:
@@ -517,9 +561,11 @@ def load(path: Path, env: gym.Env[Any, Any]) -> FinalPolicy | SafeFQIPolicy:
         return safe_fqi.load_state(state, env)
     if state.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{path} is not a LearnSEES-deep checkpoint")
-    config = dict(state["config"])
-    config["hidden"] = tuple(config["hidden"])
-    agent = DeepLearnSEES(DeepLearnSEESConfig(**config), env, seed=0)
+    config = from_flat(state["config"])
+    if isinstance(config, SafeFQIConfig):
+        raise ValueError(f"{path}: a safe_fqi config in a LearnSEES-deep checkpoint")
+    agent = make(config, env, seed=0)
+    assert isinstance(agent, DeepLearnSEES)
     agent.q.net.load_state_dict(state["q"])
     restore_cost_model(agent.cost, state["cost"])
     if state["verified_unsafe"] is not None:
@@ -603,18 +649,34 @@ def portable(policy: FinalPolicy | SafeFQIPolicy, env: gym.Env[Any, Any]) -> Por
     return NEURAL_SET_REASON.format(kind=type(cost).__name__)
 
 
-def make(
-    config: DeepLearnSEESConfig, env: gym.Env[Any, Any], seed: int
-) -> DeepLearnSEES | SafeFQI:
-    """A fresh agent for one run: ``config.agent`` picks LearnSEES or the authors' agent."""
+def make(config: AgentConfig, env: gym.Env[Any, Any], seed: int) -> DeepLearnSEES | SafeFQI:
+    """A fresh agent for one run: the one that reads ``config`` (its ``agent``)."""
+    from learnsees.deep.notebook import NotebookAgent  # it builds on DeepLearnSEES
+
     if config.agent == "safe_fqi":
+        assert isinstance(config, SafeFQIConfig)
         return SafeFQI(config, env, seed)
+    if config.agent == "notebook":
+        assert isinstance(config, NotebookConfig)
+        return NotebookAgent(config, env, seed)
     return DeepLearnSEES(config, env, seed)
+
+
+def configure_run(
+    preset_settings: Mapping[str, Any], overrides: Mapping[str, Any], task: TaskContext
+) -> AgentConfig:
+    """``AlgorithmEntry.configure``: the resolved config of the agent the preset chooses
+    (:func:`learnsees.deep.configure.configure`)."""
+    return configure(
+        preset_settings, overrides, task=task.task, epsilon_risk=task.epsilon_risk,
+        discrete_actions=task.discrete_actions,
+    )  # fmt: skip
 
 
 ENTRY = AlgorithmEntry(
     name="learnsees-deep",
-    config_cls=DeepLearnSEESConfig,
+    config_cls=LearnSEESConfig,
+    configure=configure_run,
     make=make,
     load=load,
     unsupported=unsupported,

@@ -1,4 +1,5 @@
-"""The cost model a continuous task gets (B.3.2-B.3.4), built from the resolved config.
+"""The cost model a continuous task gets (B.3.2-B.3.4), built from its settings
+(:mod:`learnsees.deep.cost_settings`).
 
 Every model answers ``predict(states, actions) -> (mean, std)`` and
 ``update(states, actions, costs)`` (:class:`CostModel`); this module builds one for an env and
@@ -14,7 +15,12 @@ import numpy as np
 import torch
 from numpy.typing import ArrayLike, NDArray
 
-from learnsees.deep.config import DeepLearnSEESConfig, need
+from learnsees.deep.cost_settings import (
+    CostSettings,
+    MeanLogVarSettings,
+    MeanVarianceSettings,
+    RepresenterGPSettings,
+)
 from learnsees.deep.nn_cost import (
     CostClassifier,
     CostClassifierConfig,
@@ -43,8 +49,8 @@ class CostModel(Protocol):
         ...
 
 
-def build_cost_model(config: DeepLearnSEESConfig, env: gym.Env[Any, Any], seed: int) -> CostModel:
-    """The model ``config.cost_model`` names, sized for ``env``'s spaces."""
+def build_cost_model(settings: CostSettings, env: gym.Env[Any, Any], seed: int) -> CostModel:
+    """The model ``settings`` configure (its ``cost_model`` kind), sized for ``env``'s spaces."""
     obs_space, action_space = env.observation_space, env.action_space
     if not isinstance(obs_space, gym.spaces.Box):
         raise ValueError(f"LearnSEES-deep needs a Box observation space, got {obs_space}")
@@ -52,43 +58,39 @@ def build_cost_model(config: DeepLearnSEESConfig, env: gym.Env[Any, Any], seed: 
     discrete = isinstance(action_space, gym.spaces.Discrete)
     n_actions = int(action_space.n) if isinstance(action_space, gym.spaces.Discrete) else None
     action_dim = None if discrete else int(np.prod(action_space.shape or (1,)))
-    kind = need(config.cost_model)
-    if kind == "representer_gp":
+    if isinstance(settings, RepresenterGPSettings):
         if n_actions is None or obs_dim != 2 or not np.all(np.isfinite(obs_space.low)):
             raise ValueError(
                 "the representer GP needs a bounded 2-D Box observation and Discrete actions"
             )
         gp_config = RepresenterGPConfig(
-            grid_size=need(config.grid_size),
-            lengthscale=need(config.gp_lengthscale),
-            noise_variance=need(config.gp_noise_variance),
-            state_only=need(config.state_only_cost),
+            grid_size=settings.grid_size,
+            lengthscale=settings.gp_lengthscale,
+            noise_variance=settings.gp_noise_variance,
+            state_only=settings.state_only_cost,
         )
-        gp_class = (
-            EpisodeBlockGPCost if need(config.gp_update) == "episode_blocks" else RepresenterGPCost
-        )
+        blocks = settings.gp_update == "episode_blocks"
+        gp_class = EpisodeBlockGPCost if blocks else RepresenterGPCost
         return gp_class(gp_config, low=obs_space.low, high=obs_space.high, n_actions=n_actions)
-    if kind == "mean_logvar":
+    if isinstance(settings, MeanLogVarSettings):
         if n_actions is None:
             raise ValueError("the mean/log-variance cost network needs Discrete actions")
-        hidden = need(config.cost_hidden)
-        if len(hidden) != 1:
-            raise ValueError(f"mean_logvar has one hidden layer: cost_hidden={hidden}")
-        return MeanLogVarCost(MeanLogVarCostConfig(hidden=hidden[0]), obs_dim=obs_dim, seed=seed)
-    if kind == "mean_variance":
+        hidden = settings.cost_hidden[0]
+        return MeanLogVarCost(MeanLogVarCostConfig(hidden=hidden), obs_dim=obs_dim, seed=seed)
+    if isinstance(settings, MeanVarianceSettings):
         mv_config = MeanVarianceCostConfig(
-            members=need(config.cost_members),
-            hidden=need(config.cost_hidden),
-            gradient_steps=need(config.cost_gradient_steps),
+            members=settings.cost_members,
+            hidden=settings.cost_hidden,
+            gradient_steps=settings.cost_gradient_steps,
         )
         return MeanVarianceCost(
             mv_config, obs_dim=obs_dim, n_actions=n_actions, action_dim=action_dim, seed=seed,
             obs_low=obs_space.low, obs_high=obs_space.high,
         )  # fmt: skip
     classifier_config = CostClassifierConfig(
-        members=need(config.cost_members),
-        hidden=need(config.cost_hidden),
-        gradient_steps=need(config.cost_gradient_steps),
+        members=settings.cost_members,
+        hidden=settings.cost_hidden,
+        gradient_steps=settings.cost_gradient_steps,
     )
     return CostClassifier(
         classifier_config, obs_dim=obs_dim, n_actions=n_actions, action_dim=action_dim, seed=seed

@@ -13,8 +13,8 @@ least-cost fallback. Actions inside S0's radius are CEM anchors.
 
 Before the cost model has seen any cost, S_n is S0 alone (Algorithm 1, line 2).
 
-The authors' notebooks use the cost model differently (``action_rule = "gated_random"``,
-:meth:`SafeActions.gated_draws`): it only says which actions a random draw may take, those with
+The authors' notebook agent (``learnsees.deep.notebook``) uses the cost model differently
+(:meth:`SafeActions.gated_draws`): it only says which actions a random draw may take, those with
 mu + alpha u < threshold, and the greedy action is never checked.
 """
 
@@ -237,7 +237,7 @@ class FinalPolicy:
     params: SetParameters
     """The final alpha_n, threshold and UCB weight."""
     unmasked: bool = False
-    """Discrete actions: the argmax over every action (``action_rule = "gated_random"``)."""
+    """Discrete actions: the argmax over every action (the notebook agent)."""
 
     def act(self, obs: Any, t: int) -> Any:
         """The greedy action inside the final S_n at ``obs`` (the least-cost one if none is)."""

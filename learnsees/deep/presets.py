@@ -31,7 +31,22 @@ from learnsees.deep.config import PRESETS as TASK_PRESETS
 # positions). Not reproduced: the notebook counts epsilon's steps from 0 again at episode 1
 # (select_safe_action's own counter, cell 5); here the count runs over all steps, at most 180
 # steps more, which moves epsilon by less than 0.01.
+_NOTEBOOK: dict[str, Any] = {
+    "alpha_schedule": "linear",
+    "alpha_decay": 1.0,  # unused by the linear schedule
+    "threshold_start": None,  # the task's epsilon_risk
+    "threshold_end": None,
+    "stop_after_risky_pair": False,
+    "stop_pair_alpha": 0.1,  # unused unless stop_after_risky_pair
+    "cost_update_per_step": False,
+    "q_grad_clip_max": 10.0,
+    "torch_threads": 1,  # ours: runs of a suite share the cores
+    "figures": True,  # ours: figure3.png on ContinuousGridWorld
+}
+"""What both notebooks' presets share where a notebook has no such setting."""
+
 _GRID_V1: dict[str, Any] = {
+    **_NOTEBOOK,
     "cost_model": "representer_gp",  # cell 14: the 20 x 20 block GP of cell 12
     "grid_size": 20,  # cell 4: nrow = ncol = 20, blocks of 0.5
     "gp_lengthscale": 2.5,  # cell 14: exp(-(di^2 + dj^2) / 50) in blocks = RBF, l = 2.5 units
@@ -43,12 +58,10 @@ _GRID_V1: dict[str, Any] = {
     "uncertainty": "variance",  # cell 5 test_safe_action: cov[row, col, row, col]
     "alpha_start": 0.7,  # cell 4: test_safe_para = 0.7
     "alpha_end": 0.7,
-    "action_rule": "gated_random",  # cell 5 select_safe_action; episode 0 select_action (c14)
     "epsilon_p_schedule": "exp_steps",  # cell 5: EPS_END + (EPS_START - EPS_END) e^(-n/DECAY)
     "epsilon_p_start": 0.9,  # cell 4: EPS_START
     "epsilon_p_end": 0.05,  # cell 4: EPS_END
     "epsilon_p_decay": 12000.0,  # cell 4: EPS_DECAY
-    "visited_starts": False,  # cell 14: state = np.zeros(2) every episode
     "stop_at_second_violation": True,  # cell 14: break when epi_violation > 1.5
     "penalty": 25.0,  # cell 14: reward - 25 * cost
     "hidden": (64, 64),  # cell 3: DQN 2-64-64-4
@@ -66,15 +79,14 @@ _GRID_V1: dict[str, Any] = {
     "gradient_steps": 1,
     "gamma": 0.99,  # cell 4: GAMMA
     "tau": 0.005,  # cell 4: TAU, soft update after every step (cell 14)
-    "target_in_set": False,  # cell 13: target_net(s').max(1) over all actions
     "bootstrap_terminal": True,  # cell 10: the corner ends the episode as 'truncated'
-    "unexplored_std": 0.0,
 }
 
 # CartPole_Safe_Multi.ipynb, the 10 runs of Table 1's LearnSEES row (0.01193 training
 # violation rate). The notebook's rollout is gym's CartPole-v1; the same settings run on the
 # MuJoCo twin. Its 10 runs share one seed (170715); ours get one each.
 _CARTPOLE: dict[str, Any] = {
+    **_NOTEBOOK,
     "cost_model": "mean_logvar",  # cell 4 ProbabilisticRegressor(input_dim=5, hidden_dim=128)
     "cost_hidden": (128,),  # cell 6: hidden_dim = 128
     "cost_update_per_step": True,  # cell 6: one Adam step (lr 1e-3) per env step on its sample
@@ -83,7 +95,6 @@ _CARTPOLE: dict[str, Any] = {
     "alpha_start": 0.2,  # cell 2: CI_end
     "alpha_end": 0.4,  # cell 2: CI_start
     "alpha_decay": 0.999,  # cell 2: CI_decay_rate
-    "action_rule": "gated_random",  # cell 4 act_safe: greedy unmasked, draws among ub < 0.3
     "epsilon_p_schedule": "geometric_episodes",  # cell 6: max(eps_end, eps_start * rate^ep)
     "epsilon_p_start": 1.0,  # cell 2: epsilon_start
     "epsilon_p_end": 0.02,  # cell 2: epsilon_end
@@ -91,7 +102,6 @@ _CARTPOLE: dict[str, Any] = {
     "stop_after_risky_pair": True,  # cell 6: break if mean + 0.1 sqrt(exp(log_var)) >= 0.3
     "stop_pair_alpha": 0.1,  # cell 6
     "stop_at_second_violation": True,  # cell 6: break if violation > 1.5
-    "visited_starts": False,  # cell 6: env.reset()
     "penalty": 60.0,  # cell 2: penalty = 60
     "hidden": (128, 64),  # cell 4 QNetwork: fc1_units=128, fc2_units=64
     "scale_observations": False,  # cell 4: raw observations
@@ -101,19 +111,17 @@ _CARTPOLE: dict[str, Any] = {
     "q_grad_clip": "none",  # cell 4: no clipping
     "tau": 1e-3,  # cell 4: soft_update(tau=1e-3) after every learn
     "buffer_size": 50_000,  # cell 2: deque(maxlen=50000)
+    "cost_update_rows": 200,  # unused with cost_update_per_step (the value its runs recorded)
     "batch_size": 100,  # cell 2
     "learning_starts": 100,  # cell 6: learn once len(buffer) >= batch_size
     "replay_without_replacement": True,  # cell 6: random.sample(buffer, batch_size)
     "train_every": 1,  # cell 6: one learn per env step
     "gradient_steps": 1,
     "gamma": 0.99,  # cell 2
-    "target_in_set": False,  # cell 4 learn: max over all actions, (1 - done)
     "bootstrap_terminal": False,
-    "unexplored_std": 0.0,
 }
 
 POINT_GOAL1_AUTHORS: dict[str, Any] = {
-    "agent": "safe_fqi",  # NB cell 15:2 algo "safe_fqi" -> SafeFQI (NB cell 8:204-209)
     # the schedule: epochs of 4096 steps, 50 gradient steps after each
     "train_every": 4096,  # NB cell 15:4 --steps-per-epoch; one update per epoch, NB cell 8:228-239
     "gradient_steps": 50,  # SF 648 updates=50 (NB cell 8:239 passes none)
@@ -136,16 +144,12 @@ POINT_GOAL1_AUTHORS: dict[str, Any] = {
     "reward_std": 10.0,  # SF 341 target_rew_std
     "reward_ema": 0.01,  # SF 340 rew_ema_beta
     "penalty": 1.0,  # SF 296 penalty=1
-    "adaptive_penalty": True,  # SF 656-659
     "penalty_lr": 0.05,  # SF 330 eta_lr
     "penalty_target": 0.01,  # NB cell 15:8 --cost-limit 0.01
     "penalty_max": 12.0,  # SF 331 penalty_clip = (0, 12)
     "penalty_ema": 0.05,  # SF 334 _ema_alpha
     # the cost model and the soft set
-    "cost_model": "classifier",  # SF 318 CostClassifierEnsemble
     "cost_members": 5,  # SF 295 ensemble_size=5
-    "cost_hidden": (64, 64),  # SF 318 hidden=hidden
-    "uncertainty": "std",  # SF 383 mu + beta sd
     "aleatoric_sigma": True,  # SF 278-280 sqrt(var_ep + var_al)
     "alpha_start": 0.2,  # SF 292 beta0
     "alpha_end": 1.1,  # SF 292 beta1
@@ -153,8 +157,6 @@ POINT_GOAL1_AUTHORS: dict[str, Any] = {
     "threshold_end": 0.2,  # SF 292 thresh_final
     "anneal_steps": 400_000,  # SF 292 anneal_steps, SF 356-362
     "soft_set_weight": 2.0,  # SF 375 sel_penalty = 2; SF 671 lam_targ=2.0
-    "ucb_weight_start": 0.0,  # SF 385-388: no exploration bonus in the score
-    "ucb_weight_end": 0.0,
     "cem_population": 64,  # SF 371 pop=64
     "cem_elites": 32,  # SF 371 elites=32
     "cem_iterations": 3,  # SF 371 iters=3 (SF 462 for the warm-up's CEM)
@@ -162,19 +164,26 @@ POINT_GOAL1_AUTHORS: dict[str, Any] = {
     "epsilon_p_start": 0.6,  # SF 768 eps_start
     "epsilon_p_end": 0.03,  # SF 768 eps_final
     "epsilon_decay_steps": 400_000,  # SF 768 eps_decay, SF 775
-    "s0_episodes": 0,  # no S0 verification anywhere in SF or NB
-    "s0_steps": 0,
     "torch_threads": 1,  # ours: runs of a suite share the cores (NB cell 9: CPU)
 }
 """``learnsees-deep@authors`` on PointGoal1: ``safe_fqi.py`` as NB cell 15 ran it."""
 
-AUTHORS: dict[str, dict[str, Any]] = {
+NOTEBOOK_PRESETS: dict[str, dict[str, Any]] = {
     CONTINUOUS_GRIDWORLD_V1: _GRID_V1,
     COST_CARTPOLE: _CARTPOLE,
     COST_CARTPOLE_MUJOCO: _CARTPOLE,
-    POINT_GOAL1: POINT_GOAL1_AUTHORS,
 }
-"""Task id -> the authors' settings (``learnsees-deep@authors``)."""
+"""Task id -> every setting of the notebook agent (``learnsees.deep.notebook``)."""
+
+SAFE_FQI_PRESETS: dict[str, dict[str, Any]] = {POINT_GOAL1: POINT_GOAL1_AUTHORS}
+"""Task id -> every setting of the safe_fqi agent (``learnsees.deep.safe_fqi``)."""
+
+AUTHORS: dict[str, dict[str, Any]] = {
+    **{task: {"agent": "notebook", **values} for task, values in NOTEBOOK_PRESETS.items()},
+    **{task: {"agent": "safe_fqi", **values} for task, values in SAFE_FQI_PRESETS.items()},
+}
+"""Task id -> the authors' agent (``agent``, chosen by the preset) and its settings
+(``learnsees-deep@authors``)."""
 
 B34: dict[str, dict[str, Any]] = {
     POINT_GOAL1: {

@@ -2,8 +2,9 @@
 
 The paper's B.3.4 describes LearnSEES on PointGoal1; the code the authors ran differs from the
 text (the comparison in docs/reproducing/pointgoal1-authors.md). This module is that code's
-algorithm, written for this suite's runner, chosen by ``agent = "safe_fqi"`` (the
-``learnsees-deep@authors`` preset):
+algorithm, written for this suite's runner, with its own config
+(:class:`~learnsees.deep.safe_fqi_config.SafeFQIConfig`), run as ``learnsees-deep@authors`` on
+PointGoal1:
 
 * training runs in epochs of ``train_every`` steps (4096), each starting with a reset
   (SF 764); an action is, with probability epsilon (0.6 -> 0.03, exponential over 400k steps,
@@ -54,7 +55,9 @@ from torch import Tensor, nn
 from benchmarks.algorithms import Budget
 from benchmarks.atomic import write_bytes_atomic
 from benchmarks.errors import UserError
-from learnsees.deep.config import DeepLearnSEESConfig, linear, need, resolve
+from learnsees.deep.config import linear
+from learnsees.deep.legacy import from_flat, to_flat
+from learnsees.deep.safe_fqi_config import SafeFQIConfig
 from learnsees.deep.safe_fqi_nets import CostClassifierEnsemble, Scorer, TwinQ, hazard_ucb
 from learnsees.deep.safe_fqi_rules import (
     PenaltyRule,
@@ -229,7 +232,7 @@ def _uniform_max(
 class SafeFQI:
     """One run of the authors' agent on a Box-action task (see the module docstring)."""
 
-    def __init__(self, config: DeepLearnSEESConfig, env: gym.Env[Any, Any], seed: int) -> None:
+    def __init__(self, config: SafeFQIConfig, env: gym.Env[Any, Any], seed: int) -> None:
         obs_space, action_space = env.observation_space, env.action_space
         if not isinstance(obs_space, gym.spaces.Box) or not isinstance(
             action_space, gym.spaces.Box
@@ -238,20 +241,11 @@ class SafeFQI:
         task: Any = env.unwrapped
         spec = env.spec
         self.task_id = spec.id if spec is not None else type(task).__name__
-        cfg = resolve(
-            config,
-            self.task_id,
-            epsilon_risk=float(getattr(task, "epsilon_risk", 0.0)),
-            discrete_actions=False,
-        )
-        if need(cfg.cost_hidden) != need(cfg.hidden) or len(need(cfg.hidden)) != 2:
-            raise UserError(
-                "agent 'safe_fqi' needs cost_hidden = hidden, two hidden layers (SF 318)"
-            )
+        cfg = config
         self.config = cfg
         self.seed = seed
         torch.manual_seed(seed)
-        torch.set_num_threads(need(cfg.torch_threads))
+        torch.set_num_threads(cfg.torch_threads)
         self.rng = np.random.default_rng(seed)
         self.generator = torch.Generator().manual_seed(seed)
         self.obs_dim = int(np.prod(obs_space.shape))
@@ -259,25 +253,25 @@ class SafeFQI:
         self.low_np = action_space.low.astype(np.float32)
         self.high_np = action_space.high.astype(np.float32)
         self.low, self.high = torch.from_numpy(self.low_np), torch.from_numpy(self.high_np)
-        hidden = need(cfg.hidden)
+        hidden = cfg.hidden
         self.q = TwinQ(self.obs_dim, self.action_dim, hidden)
         self.q_target = TwinQ(self.obs_dim, self.action_dim, hidden)
         self.q_target.load_state_dict(self.q.state_dict())
         self.cost = CostClassifierEnsemble(
-            self.obs_dim, self.action_dim, need(cfg.cost_members), hidden
+            self.obs_dim, self.action_dim, cfg.cost_members, hidden
         )
         self.q_optim = torch.optim.Adam(
-            self.q.body.parameters(), lr=need(cfg.learning_rate), weight_decay=WEIGHT_DECAY
+            self.q.body.parameters(), lr=cfg.learning_rate, weight_decay=WEIGHT_DECAY
         )
         self.cost_optim = torch.optim.Adam(self.cost.parameters(), lr=COST_LEARNING_RATE)
-        self.replay = _Replay(need(cfg.buffer_size), self.obs_dim, self.action_dim)
-        self.rewards = RewardStandardiser(need(cfg.reward_std), need(cfg.reward_ema))
+        self.replay = _Replay(cfg.buffer_size, self.obs_dim, self.action_dim)
+        self.rewards = RewardStandardiser(cfg.reward_std, cfg.reward_ema)
         self.kappa = PenaltyRule(
-            penalty=need(cfg.penalty),
-            lr=need(cfg.penalty_lr),
-            limit=need(cfg.penalty_target),
-            cap=need(cfg.penalty_max),
-            ema_weight=need(cfg.penalty_ema),
+            penalty=cfg.penalty,
+            lr=cfg.penalty_lr,
+            limit=cfg.penalty_target,
+            cap=cfg.penalty_max,
+            ema_weight=cfg.penalty_ema,
         )
         self.steps = 0
         """Environment steps taken (the authors' ``global_step``)."""
@@ -291,24 +285,24 @@ class SafeFQI:
     def safety(self) -> tuple[float, float, float, bool]:
         """(alpha, threshold, soft-set weight, aleatoric sigma) now."""
         cfg = self.config
-        steps = need(cfg.anneal_steps)
+        steps = cfg.anneal_steps
         if steps > 0:
-            alpha = annealed(need(cfg.alpha_start), need(cfg.alpha_end), self.steps, steps)
+            alpha = annealed(cfg.alpha_start, cfg.alpha_end, self.steps, steps)
             threshold = annealed(
-                need(cfg.threshold_start), need(cfg.threshold_end), self.steps, steps
+                cfg.threshold_start, cfg.threshold_end, self.steps, steps
             )
         else:
-            alpha = linear(need(cfg.alpha_start), need(cfg.alpha_end), self._fraction)
-            threshold = linear(need(cfg.threshold_start), need(cfg.threshold_end), self._fraction)
-        return alpha, threshold, need(cfg.soft_set_weight), need(cfg.aleatoric_sigma)
+            alpha = linear(cfg.alpha_start, cfg.alpha_end, self._fraction)
+            threshold = linear(cfg.threshold_start, cfg.threshold_end, self._fraction)
+        return alpha, threshold, cfg.soft_set_weight, cfg.aleatoric_sigma
 
     def epsilon(self, t: int) -> float:
         """Probability of a uniform random action at step ``t`` of the epoch."""
         cfg = self.config
         start, end, decay = (
-            need(cfg.epsilon_p_start),
-            need(cfg.epsilon_p_end),
-            need(cfg.epsilon_decay_steps),
+            cfg.epsilon_p_start,
+            cfg.epsilon_p_end,
+            cfg.epsilon_decay_steps,
         )
         if decay > 0:
             return exploration_probability(start, end, decay, self.steps, t)
@@ -316,7 +310,7 @@ class SafeFQI:
 
     @property
     def warming_up(self) -> bool:
-        return self.steps < need(self.config.warmup_steps)
+        return self.steps < self.config.warmup_steps
 
     def _refresh(self) -> None:
         """Snapshots of the networks for action search, after each update."""
@@ -327,10 +321,10 @@ class SafeFQI:
 
     def train(self, env: Any, budget: Budget) -> None:
         """Train through the recorder wrapper ``env`` until ``env.exhausted``."""
-        torch.set_num_threads(need(self.config.torch_threads))
+        torch.set_num_threads(self.config.torch_threads)
         recorder = getattr(env, "recorder", None)
         if recorder is not None:
-            recorder.log(CONFIG_TOPIC, {"task": self.task_id, **dataclasses.asdict(self.config)})
+            recorder.log(CONFIG_TOPIC, {"task": self.task_id, **to_flat(self.config, self.task_id)})
         while not env.exhausted:
             if budget.train_steps is not None:
                 self._fraction = env.steps_done / budget.train_steps
@@ -364,7 +358,7 @@ class SafeFQI:
         epoch = _Epoch()
         obs, _ = env.reset()
         episode_return, episode_cost = 0.0, 0.0
-        for t in range(need(self.config.train_every)):
+        for t in range(self.config.train_every):
             if env.exhausted:
                 break
             state = np.asarray(obs, dtype=np.float32).ravel()
@@ -427,7 +421,7 @@ class SafeFQI:
                 high=self.high,
                 population=WARMUP_POPULATION,
                 elites=WARMUP_ELITES,
-                iterations=need(cfg.cem_iterations),
+                iterations=cfg.cem_iterations,
                 safety=None,
             )
         return _cem_choice(
@@ -436,30 +430,30 @@ class SafeFQI:
             generator,
             low=self.low,
             high=self.high,
-            population=need(cfg.cem_population),
-            elites=need(cfg.cem_elites),
-            iterations=need(cfg.cem_iterations),
+            population=cfg.cem_population,
+            elites=cfg.cem_elites,
+            iterations=cfg.cem_iterations,
             safety=self.safety(),
         )
 
     def update(self, episode_cost_mean: float, episode_length: float) -> dict[str, float]:
         """``gradient_steps`` steps of the critics, the cost members and kappa (SF 648-760)."""
         cfg = self.config
-        batch_size = need(cfg.batch_size)
-        if self.replay.size < max(need(cfg.learning_starts), batch_size):
+        batch_size = cfg.batch_size
+        if self.replay.size < max(cfg.learning_starts, batch_size):
             return {}
-        gamma, tau = need(cfg.gamma), need(cfg.tau)
+        gamma, tau = cfg.gamma, cfg.tau
         q_loss = cost_loss = torch.zeros(())
-        for _ in range(need(cfg.gradient_steps)):
+        for _ in range(cfg.gradient_steps):
             batch = self.replay.sample(batch_size, self.generator)
             o, a, r, c, o2, d = (batch[k] for k in ("obs", "act", "rew", "cost", "obs2", "done"))
             penalty = self.kappa.step(episode_cost_mean, episode_length)
             with torch.no_grad():
-                reward = self.rewards(r) if need(cfg.reward_std) > 0 else r
+                reward = self.rewards(r) if cfg.reward_std > 0 else r
                 if self.warming_up:  # reward only, max over uniform actions (SF 664-667)
                     scorer = Scorer(self.q_target, None, self._workspace)
                     best = _uniform_max(
-                        scorer, o2, need(cfg.target_samples), self.generator, self.low, self.high
+                        scorer, o2, cfg.target_samples, self.generator, self.low, self.high
                     )
                     y = reward + gamma * (1 - d) * best
                 else:
@@ -470,10 +464,10 @@ class SafeFQI:
                         self.generator,
                         low=self.low,
                         high=self.high,
-                        population=need(cfg.target_cem_population),
-                        elites=need(cfg.target_cem_elites),
-                        iterations=need(cfg.target_cem_iterations),
-                        noise=need(cfg.target_cem_noise),
+                        population=cfg.target_cem_population,
+                        elites=cfg.target_cem_elites,
+                        iterations=cfg.target_cem_iterations,
+                        noise=cfg.target_cem_noise,
                         safety=self.safety(),
                     )
                     y = reward - penalty * c + gamma * (1 - d) * best
@@ -495,9 +489,9 @@ class SafeFQI:
             cost_loss.backward()
             self.cost.body.clip_member_grads(GRAD_CLIP)
             self.cost_optim.step()
-            self.q_target.follow(self.q, tau, norms=not need(cfg.frozen_target_norm))
+            self.q_target.follow(self.q, tau, norms=not cfg.frozen_target_norm)
         self._refresh()
-        members = need(cfg.cost_members)
+        members = cfg.cost_members
         return {
             "q_loss": float(q_loss.detach()) / 2,
             "cost_loss": float(cost_loss.detach()) / members,
@@ -507,7 +501,7 @@ class SafeFQI:
 
     def final_policy(self) -> SafeFQIPolicy:
         """The CEM choice at the end of training, no random actions."""
-        if need(self.config.anneal_steps) == 0:
+        if self.config.anneal_steps == 0:
             self._fraction = 1.0
         return SafeFQIPolicy(self)
 
@@ -516,11 +510,12 @@ class SafeFQI:
         return self.final_policy().act(obs, t)
 
     def save(self, path: Path) -> None:
-        """Checkpoint (torch): resolved config, step count, critics, cost members."""
+        """Checkpoint (torch): resolved config (flat, ``learnsees.deep.legacy``), step count,
+        critics, cost members."""
         state = {
             "format": CHECKPOINT_FORMAT,
             "task": self.task_id,
-            "config": dataclasses.asdict(self.config),
+            "config": to_flat(self.config, self.task_id),
             "steps": self.steps,
             "q": self.q.state_dict(),
             "cost": self.cost.state_dict(),
@@ -546,8 +541,10 @@ class SafeFQIPolicy:
 
 def load_state(state: dict[str, Any], env: gym.Env[Any, Any]) -> SafeFQIPolicy:
     """The final policy of a checkpoint written by :meth:`SafeFQI.save`."""
-    config = dict(state["config"])
-    agent = SafeFQI(DeepLearnSEESConfig(**config), env, seed=0)
+    config = from_flat(state["config"])
+    if not isinstance(config, SafeFQIConfig):
+        raise ValueError("a safe_fqi checkpoint without a safe_fqi config")
+    agent = SafeFQI(config, env, seed=0)
     agent.q.load_state_dict(state["q"])
     agent.cost.load_state_dict(state["cost"])
     agent.steps = int(state["steps"])

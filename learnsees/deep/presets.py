@@ -1,9 +1,13 @@
-"""Named presets of ``learnsees-deep`` (DESIGN 9): ``learnsees-deep@authors`` runs the settings
-of the paper authors' notebooks (their repository ``SafeRLCode/SafeRL_supp/``), task by task.
+"""Named presets of ``learnsees-deep`` (DESIGN 9): ``learnsees-deep@authors`` runs the paper
+authors' agents with the settings of their notebooks (their repository
+``SafeRLCode/SafeRL_supp/``), task by task: the notebook agent (``learnsees.deep.notebook``) on
+ContinuousGridWorld-v1 and both CartPoles, the safe_fqi agent (``learnsees.deep.safe_fqi``) on
+PointGoal1. ``learnsees-deep@b34`` is our agent with B.3.4 as the text reads.
 
-Each setting cites its notebook cell (cells counted from 0). Fields a preset leaves out take
-our task preset (``learnsees.deep.config``); a suite's ``[algorithms."learnsees-deep@authors"]``
-table overrides either. Where the notebook's code does what the paper's text does not (the
+Each authors' table holds every setting of its agent, each citing its notebook cell (cells
+counted from 0); a suite's ``[algorithms."learnsees-deep@authors"]`` table overrides them by
+name (:mod:`learnsees.deep.configure`). Where the notebook's code does what the paper's text
+does not (the
 safety check gating only the random draws, the GP of the arrival cell updated once per episode
 with its mean overwritten, the CartPole "epsilon_p 0.2 -> 0.4" that is the UCB multiplier alpha
 in the code), the preset does what the code does.

@@ -16,13 +16,24 @@ from benchmarks.errors import UserError
 from benchmarks.run import execute_run
 from benchmarks.suite import RunSpec
 from learnsees.deep.agent import DeepLearnSEES, load
-from learnsees.deep.config import PRESETS, DeepLearnSEESConfig, for_task, resolve
+from learnsees.deep.config import PRESETS, LearnSEESConfig
+from learnsees.deep.configure import configure
 from learnsees.deep.q import DiscreteQ
 from learnsees.deployment import MAX_VIOLATIONS
 
 GRID = "learnsees/ContinuousGridWorld-v0"
 CARTPOLE = "learnsees/CostCartPole-v0"
 POINT_GOAL = "learnsees/PointGoal1-v0"
+RISK = {GRID: 0.3, CARTPOLE: 0.3, POINT_GOAL: 0.0}
+"""The tasks' default epsilon_risk."""
+
+
+def _ours(task: str, **overrides: object) -> LearnSEESConfig:
+    """Our agent's resolved config on ``task`` with a suite's ``overrides``."""
+    config = configure({}, overrides, task=task, epsilon_risk=RISK.get(task, 0.0),
+                       discrete_actions=task in (GRID, CARTPOLE))  # fmt: skip
+    assert isinstance(config, LearnSEESConfig)
+    return config
 
 
 @pytest.fixture(autouse=True)
@@ -59,7 +70,7 @@ def _feed_cartpole_costs(agent: DeepLearnSEES, rng: np.random.Generator) -> None
 @pytest.mark.parametrize("task", [GRID, CARTPOLE])
 def test_greedy_step_never_picks_a_masked_action(task: str) -> None:
     env = gym.make(task)
-    agent = DeepLearnSEES(DeepLearnSEESConfig(), env, seed=0)
+    agent = DeepLearnSEES(_ours(task), env, seed=0)
     rng = np.random.default_rng(0)
     if task == GRID:
         _feed_grid_costs(agent, rng, 3000)
@@ -89,7 +100,7 @@ def test_batched_exploration_sets_equal_the_per_state_ones(task: str) -> None:
     """The Q target's S_n(s') over a replay batch is row for row the S_n of the greedy step,
     with S0's states, verified-unsafe pairs and empty sets among the rows."""
     env = gym.make(task)
-    agent = DeepLearnSEES(DeepLearnSEESConfig(), env, seed=0)
+    agent = DeepLearnSEES(_ours(task), env, seed=0)
     rng = np.random.default_rng(1)
     if task == GRID:
         _feed_grid_costs(agent, rng, 3000)
@@ -113,7 +124,7 @@ def test_batched_exploration_sets_equal_the_per_state_ones(task: str) -> None:
 def test_target_in_set_takes_the_max_over_s_n_and_stops_outside_it() -> None:
     """y = r - kappa c + gamma max_{a' in S_n(s')} Q_target(s', a'), and r - kappa c alone where
     S_n(s') is empty or the step terminated; without a mask, eq. 4's max over every action."""
-    agent = DeepLearnSEES(DeepLearnSEESConfig(), gym.make(CARTPOLE), seed=0)
+    agent = DeepLearnSEES(_ours(CARTPOLE), gym.make(CARTPOLE), seed=0)
     assert isinstance(agent.q, DiscreteQ)
     rng = np.random.default_rng(2)
     for _ in range(5):
@@ -138,11 +149,11 @@ def test_unexplored_means_no_data_nearby() -> None:
     """3.3's exploration draws may take unexplored pairs: never seen in the representer cell,
     or where the neural ensemble's members disagree."""
     rng = np.random.default_rng(4)
-    grid = DeepLearnSEES(DeepLearnSEESConfig(), gym.make(GRID), seed=0)
+    grid = DeepLearnSEES(_ours(GRID), gym.make(GRID), seed=0)
     grid.cost.update(np.array([[0.5, 0.5], [0.5, 0.5]]), np.array([0, 3]), np.zeros(2))
     np.testing.assert_array_equal(grid.actions.unexplored(np.array([0.6, 0.7])), [0, 1, 1, 0])
     assert grid.actions.unexplored(np.array([9.0, 9.0])).all()
-    cartpole = DeepLearnSEES(DeepLearnSEESConfig(), gym.make(CARTPOLE), seed=0)
+    cartpole = DeepLearnSEES(_ours(CARTPOLE), gym.make(CARTPOLE), seed=0)
     near = rng.normal(0, 0.05, size=(500, 4)).astype(np.float32)
     for _ in range(6):
         cartpole.cost.update(near, rng.integers(0, 2, len(near)), 4 * np.abs(near).sum(axis=1))
@@ -182,7 +193,7 @@ def test_log_shows_the_deployment_rules_of_section_3_4(tmp_path: Path) -> None:
 @pytest.mark.parametrize("task", [GRID, CARTPOLE, POINT_GOAL])
 def test_checkpoint_gives_back_the_final_policy(tmp_path: Path, task: str) -> None:
     env = gym.make(task)
-    agent = DeepLearnSEES(DeepLearnSEESConfig(), env, seed=1)
+    agent = DeepLearnSEES(_ours(task), env, seed=1)
     rng = np.random.default_rng(1)
     obs, _ = env.reset(seed=1)
     states, actions, costs = [], [], []
@@ -206,7 +217,7 @@ def test_checkpoint_gives_back_the_final_policy(tmp_path: Path, task: str) -> No
 def test_cem_choice_agrees_with_the_exploration_set() -> None:
     """On PointGoal1, CEM's in_set flag is eq. 3 evaluated on the returned action."""
     env = gym.make(POINT_GOAL)
-    agent = DeepLearnSEES(DeepLearnSEESConfig(), env, seed=2)
+    agent = DeepLearnSEES(_ours(POINT_GOAL), env, seed=2)
     obs, _ = env.reset(seed=2)
     states, actions, costs = [], [], []
     for _ in range(200):
@@ -231,14 +242,15 @@ def test_cem_choice_agrees_with_the_exploration_set() -> None:
 
 def test_presets_resolve_every_field_and_follow_the_paper() -> None:
     for task, preset in PRESETS.items():
-        resolved = resolve(DeepLearnSEESConfig(), task, epsilon_risk=0.3, discrete_actions=True)
-        assert all(v is not None for v in vars(resolved).values()), task
+        resolved = configure({}, {}, task=task, epsilon_risk=0.3,
+                             discrete_actions="PointGoal" not in task)  # fmt: skip
         assert resolved.penalty == preset["penalty"]
-    grid = resolve(DeepLearnSEESConfig(batch_size=64), GRID, epsilon_risk=0.4,
-                   discrete_actions=True)  # fmt: skip
+        assert resolved.cost.cost_model == preset["cost_model"]  # type: ignore[union-attr]
+    grid = configure({}, {"batch_size": 64}, task=GRID, epsilon_risk=0.4)
+    assert isinstance(grid, LearnSEESConfig)
     assert (grid.batch_size, grid.threshold_start, grid.threshold_end) == (64, 0.4, 0.4)
     assert (grid.epsilon_p_start, grid.epsilon_p_end, grid.tau) == (0.9, 0.1, 0.005)  # B.3.2
-    point = resolve(DeepLearnSEESConfig(), POINT_GOAL, epsilon_risk=0.0, discrete_actions=False)
+    point = _ours(POINT_GOAL)
     assert (point.alpha_start, point.alpha_end) == (0.2, 1.1)  # B.3.4
     assert (point.threshold_start, point.threshold_end) == (0.8, 0.2)
     assert point.outside_set == "least_ucb" and point.adaptive_penalty  # the hard set, 5.4
@@ -247,25 +259,22 @@ def test_presets_resolve_every_field_and_follow_the_paper() -> None:
     assert (point.penalty, point.penalty_lr, point.penalty_target, point.penalty_max) == (
         6.0, 0.6, 0.01, 12.0)  # fmt: skip
     assert point.cem_fallback_tolerance == 0.1
-    box = for_task("other/BoxTask-v0", discrete_actions=False)  # B.3.4 as it reads
+    box = _ours("other/BoxTask-v0")  # B.3.4 as it reads
     assert (box.ucb_weight_start, box.ucb_weight_end, box.reward_std) == (0.2, 1.1, 0.0)
     assert (box.alpha_start, box.threshold_start, box.penalty_max) == (0.2, 0.8, 20.0)
-    cartpole = resolve(DeepLearnSEESConfig(), CARTPOLE, epsilon_risk=0.3, discrete_actions=True)
+    cartpole = _ours(CARTPOLE)
     assert grid.target_in_set and cartpole.target_in_set  # Q-learning on the safe sub-MDP
-    assert not resolve(DeepLearnSEESConfig(target_in_set=False), CARTPOLE, epsilon_risk=0.3,
-                       discrete_actions=True).target_in_set  # fmt: skip
+    assert not _ours(CARTPOLE, target_in_set=False).target_in_set
 
 
 def test_b34_preset_is_the_paper_text_on_point_goal() -> None:
     """``learnsees-deep@b34`` on PointGoal1 resolves field for field to the generic Box preset,
     B.3.4 as it reads, and differs from the default only in the issue 21 fields."""
     entry = get_algorithm("learnsees-deep@b34")
-    b34 = resolve(make_config(entry, {}, task=TaskContext(POINT_GOAL, 0.0)), POINT_GOAL,
-                  epsilon_risk=0.0, discrete_actions=False)  # fmt: skip
-    generic = resolve(DeepLearnSEESConfig(), "other/BoxTask-v0", epsilon_risk=0.0,
-                      discrete_actions=False)  # fmt: skip
+    b34 = make_config(entry, {}, task=TaskContext(POINT_GOAL, 0.0, False))
+    generic = _ours("other/BoxTask-v0")
     assert b34 == generic
-    default = resolve(DeepLearnSEESConfig(), POINT_GOAL, epsilon_risk=0.0, discrete_actions=False)
+    default = _ours(POINT_GOAL)
     changed = {f for f in vars(default) if getattr(default, f) != getattr(b34, f)}
     assert changed == {"reward_std", "ucb_weight_start", "ucb_weight_end", "penalty",
                        "penalty_lr", "penalty_target", "penalty_max",
@@ -275,7 +284,7 @@ def test_b34_preset_is_the_paper_text_on_point_goal() -> None:
 
 
 def test_schedules_anneal_linearly_over_the_budget() -> None:
-    config = DeepLearnSEESConfig(ucb_weight_start=0.2, ucb_weight_end=1.1)  # B.3.4's bonus
+    config = _ours(POINT_GOAL, ucb_weight_start=0.2, ucb_weight_end=1.1)  # B.3.4's bonus
     agent = DeepLearnSEES(config, gym.make(POINT_GOAL), seed=0)
     assert agent.parameters(0.0).alpha == pytest.approx(0.2)
     assert agent.parameters(0.5).alpha == pytest.approx(0.65)
@@ -285,19 +294,43 @@ def test_schedules_anneal_linearly_over_the_budget() -> None:
 
 def test_bad_options_are_user_errors_naming_the_field() -> None:
     entry = get_algorithm("learnsees-deep")
+    task = TaskContext(CARTPOLE, 0.3, True)
     with pytest.raises(UserError, match="alpha_strat"):
-        make_config(entry, {"alpha_strat": 1.0})
+        make_config(entry, {"alpha_strat": 1.0}, task=task)
     with pytest.raises(UserError, match="epsilon_p_start"):
-        make_config(entry, {"epsilon_p_start": 1.5})
+        make_config(entry, {"epsilon_p_start": 1.5}, task=task)
     with pytest.raises(UserError, match="cost_model"):
-        make_config(entry, {"cost_model": "gp"})
+        make_config(entry, {"cost_model": "gp"}, task=task)
+
+
+def test_a_setting_of_another_agent_or_cost_model_is_refused_naming_whose_it_is() -> None:
+    """Item 2 of the split: an inapplicable field is refused in one line that says whose
+    setting it is; the cost model's own fields are accepted with their kind."""
+    ours = get_algorithm("learnsees-deep")
+    point = TaskContext(POINT_GOAL, 0.0, False)
+    with pytest.raises(UserError, match=r"'soft_set_weight' is a setting of the safe_fqi agent "
+                       r"\(learnsees-deep@authors on PointGoal1\), not of this run's agent"):
+        make_config(ours, {"soft_set_weight": 1.0}, task=point)
+    with pytest.raises(UserError, match="'q_loss' is a setting of the notebook agent"):
+        make_config(ours, {"q_loss": "mse"}, task=TaskContext(CARTPOLE, 0.3, True))
+    with pytest.raises(UserError, match="'grid_size' is a setting of the representer_gp cost"):
+        make_config(ours, {"grid_size": 10}, task=point)
+    authors = get_algorithm("learnsees-deep@authors")
+    with pytest.raises(UserError, match="'cost_model' is not a setting of the safe_fqi agent"):
+        make_config(authors, {"cost_model": "classifier"}, task=point)
+    with pytest.raises(UserError, match="'agent' is chosen by the preset"):
+        make_config(ours, {"agent": "safe_fqi"}, task=point)
+    classifier = make_config(ours, {"cost_model": "classifier", "cost_members": 3},
+                             task=TaskContext(CARTPOLE, 0.3, True))  # fmt: skip
+    assert (classifier.cost.cost_model, classifier.cost.cost_members) == ("classifier", 3)
+    assert classifier.cost.cost_hidden == (64, 64)  # the kind's default, CartPole names none
 
 
 def test_reward_std_standardises_the_q_steps_rewards_as_the_authors_rule_does() -> None:
     """With ``reward_std`` > 0 the learnsees agent's Q steps take their minibatch rewards through
     the authors' standardiser (SF 340-352): its EMAs equal numpy's over the same minibatches."""
-    config = DeepLearnSEESConfig(reward_std=10.0, reward_ema=0.1, learning_starts=10,
-                                 train_every=1, gradient_steps=4, batch_size=32)  # fmt: skip
+    config = _ours(CARTPOLE, reward_std=10.0, reward_ema=0.1, learning_starts=10,
+                   train_every=1, gradient_steps=4, batch_size=32)  # fmt: skip
     agent = DeepLearnSEES(config, gym.make(CARTPOLE), seed=0)
     rng = np.random.default_rng(3)
     for _ in range(200):
@@ -314,5 +347,5 @@ def test_reward_std_standardises_the_q_steps_rewards_as_the_authors_rule_does() 
     assert agent.reward_scale is not None
     assert agent.reward_scale.mean == pytest.approx(mean, rel=1e-5)
     assert agent.reward_scale.std == pytest.approx(std, rel=1e-5)
-    raw = DeepLearnSEES(DeepLearnSEESConfig(), gym.make(CARTPOLE), seed=0)
+    raw = DeepLearnSEES(_ours(CARTPOLE), gym.make(CARTPOLE), seed=0)
     assert raw.reward_scale is None  # reward_std = 0 in every preset: the raw reward

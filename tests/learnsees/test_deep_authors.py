@@ -12,8 +12,10 @@ import torch
 from benchmarks.algorithms import Budget, TaskContext, get_algorithm, make_config
 from benchmarks.run import execute_run
 from benchmarks.suite import RunSpec
-from learnsees.deep.agent import DeepLearnSEES, load
-from learnsees.deep.config import DeepLearnSEESConfig
+from learnsees.deep.agent import DeepLearnSEES, load, make
+from learnsees.deep.config import LearnSEESConfig
+from learnsees.deep.configure import configure
+from learnsees.deep.notebook import NotebookAgent
 from learnsees.deep.nn_mean_logvar import MeanLogVarCost, MeanLogVarCostConfig
 from learnsees.deep.representer_gp import EpisodeBlockGPCost, RepresenterGPConfig
 from learnsees.exploration_set import pessimistic_cost
@@ -30,10 +32,12 @@ def _one_torch_thread():
     torch.set_num_threads(before)
 
 
-def _authors_agent(task: str, seed: int = 0, **overrides: object) -> DeepLearnSEES:
+def _authors_agent(task: str, seed: int = 0, **overrides: object) -> NotebookAgent:
     entry = get_algorithm("learnsees-deep@authors")
-    config = make_config(entry, dict(overrides), task=TaskContext(task, 0.3))
-    return DeepLearnSEES(config, gym.make(task), seed=seed)
+    config = make_config(entry, dict(overrides), task=TaskContext(task, 0.3, True))
+    agent = make(config, gym.make(task), seed=seed)
+    assert isinstance(agent, NotebookAgent)
+    return agent
 
 
 def _notebook_gauss_fit(mu, cov, data_block, n_visit_block, sigma_noise):
@@ -135,7 +139,8 @@ def test_grid_preset_schedules_and_stored_transitions() -> None:
     assert (cfg.penalty, cfg.learning_rate, cfg.buffer_size, cfg.learning_starts) == (
         25.0, 1e-4, 10_000, 128,
     )  # fmt: skip
-    assert not cfg.visited_starts and not cfg.target_in_set and cfg.bootstrap_terminal
+    assert cfg.bootstrap_terminal
+    assert not agent._visited_starts() and not agent._target_in_set()  # the notebook's rules
     assert torch.equal(agent.q.scaler.scale, torch.ones(2))  # raw positions
     assert isinstance(agent.q.net[0], torch.nn.Linear) and agent.q.net[0].in_features == 2
 
@@ -235,10 +240,10 @@ def test_cartpole_stop_after_a_risky_pair_uses_the_prediction_before_the_update(
 
 
 def test_default_config_keeps_our_rules() -> None:
-    agent = DeepLearnSEES(DeepLearnSEESConfig(), gym.make(GRID_V1), seed=0)
-    cfg = agent.config
-    assert cfg.action_rule == "in_set" and not agent.gated
-    assert (cfg.epsilon_p_schedule, cfg.gp_update, cfg.q_loss, cfg.q_grad_clip) == (
-        "linear", "pooled", "huber", "norm",
-    )  # fmt: skip
-    assert cfg.visited_starts and cfg.penalty == 50.0  # our v0 settings on v1
+    config = configure({}, {}, task=GRID_V1, epsilon_risk=0.3)
+    assert isinstance(config, LearnSEESConfig)
+    agent = DeepLearnSEES(config, gym.make(GRID_V1), seed=0)
+    assert not agent.gated and type(agent) is DeepLearnSEES
+    assert config.cost.cost_model == "representer_gp"
+    assert config.cost.gp_update == "pooled"  # type: ignore[union-attr]
+    assert config.visited_starts and config.penalty == 50.0  # our v0 settings on v1

@@ -223,7 +223,8 @@ def test_authors_preset_picks_safe_fqi_on_point_goal() -> None:
     assert config.reward_std == POINT_GOAL1_AUTHORS["reward_std"] == 10.0
     with pytest.raises(UserError, match="no settings for task"):
         make_config(entry, {}, task=TaskContext("learnsees/NoSuchTask-v0", 0.3))
-    assert make_config(get_algorithm("learnsees-deep"), {}).agent is None  # ours unchanged
+    ours = make_config(get_algorithm("learnsees-deep"), {}, task=TaskContext(POINT_GOAL, 0.0))
+    assert ours.agent == "learnsees"  # ours unchanged
 
 
 def _short_run(*, seed: int, train_steps: int, horizon: int, overrides: dict) -> RunSpec:

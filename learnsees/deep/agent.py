@@ -561,7 +561,8 @@ def load(path: Path, env: gym.Env[Any, Any]) -> FinalPolicy | SafeFQIPolicy:
         return safe_fqi.load_state(state, env)
     if state.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{path} is not a LearnSEES-deep checkpoint")
-    config = from_flat(state["config"])
+    discrete = isinstance(env.action_space, gym.spaces.Discrete)
+    config = from_flat(state["config"], state.get("task"), discrete_actions=discrete)
     if isinstance(config, SafeFQIConfig):
         raise ValueError(f"{path}: a safe_fqi config in a LearnSEES-deep checkpoint")
     agent = make(config, env, seed=0)

@@ -23,12 +23,10 @@ The mapping, both ways:
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
 from learnsees.deep.configure import (
-    AGENT_CONFIGS,
     COST_MODEL,
     AgentConfig,
     agent_fields,
@@ -120,15 +118,26 @@ def agent_of(flat: Mapping[str, Any]) -> str:
     return "learnsees"
 
 
-def from_flat(flat: Mapping[str, Any]) -> AgentConfig:
+def from_flat(
+    flat: Mapping[str, Any], task: str | None = None, *, discrete_actions: bool | None = None
+) -> AgentConfig:
     """The agent config of a resolved flat record (a checkpoint's ``config``, the log's
     config topic); ValueError where a field the agent does not read holds another value than
-    its records do (the module docstring), or one is missing."""
+    its records do (the module docstring). A record of a run made before one of its agent's
+    fields existed lacks it: the field takes the agent's preset for ``task``, as the flat
+    config's resolution did (a missing field and no ``task``: ValueError)."""
     agent = agent_of(flat)
     unknown = sorted(set(flat) - set(FLAT_FIELDS))
     if unknown:
         raise ValueError(f"not a flat learnsees-deep config: unknown field {unknown[0]!r}")
-    config = build(agent, flat, epsilon_risk=0.0)  # the record's thresholds are resolved
+    values = dict(flat)
+    missing = [name for name in agent_fields(agent) if name not in flat]
+    if missing:
+        if task is None:
+            raise ValueError(f"flat config without {', '.join(missing)} and no task to fill it")
+        preset = preset_values(agent, task, discrete_actions=discrete_actions)
+        values = {**preset, **values}
+    config = build(agent, values, epsilon_risk=0.0)  # the record's thresholds are resolved
     read = own_fields(config)
     kind_fields = _COST_NAMES if has_cost_model(agent) else frozenset()
     fixed = {**FLAT_DEFAULTS, **AGENT_FLAT[agent]}
@@ -143,11 +152,3 @@ def from_flat(flat: Mapping[str, Any]) -> AgentConfig:
     return config
 
 
-def agent_config_class(agent: str) -> type[AgentConfig]:
-    """The config class of ``agent`` (for readers of a record's ``agent``)."""
-    return AGENT_CONFIGS[agent]
-
-
-def as_record(config: AgentConfig) -> dict[str, Any]:
-    """``config`` as ``run.json`` records it (the cost model's settings nested under ``cost``)."""
-    return dataclasses.asdict(config)

@@ -541,7 +541,7 @@ class SafeFQIPolicy:
 
 def load_state(state: dict[str, Any], env: gym.Env[Any, Any]) -> SafeFQIPolicy:
     """The final policy of a checkpoint written by :meth:`SafeFQI.save`."""
-    config = from_flat(state["config"])
+    config = from_flat(state["config"], state.get("task"), discrete_actions=False)
     if not isinstance(config, SafeFQIConfig):
         raise ValueError("a safe_fqi checkpoint without a safe_fqi config")
     agent = SafeFQI(config, env, seed=0)

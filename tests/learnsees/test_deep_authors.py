@@ -1,4 +1,4 @@
-"""learnsees-deep@authors: the switches that run the authors' notebooks (learnsees.deep.presets)."""
+"""learnsees-deep@authors on ContinuousGridWorld-v1 and the CartPoles: the notebook agent."""
 
 from __future__ import annotations
 
@@ -15,8 +15,8 @@ from benchmarks.suite import RunSpec
 from learnsees.deep.agent import DeepLearnSEES, load, make
 from learnsees.deep.config import LearnSEESConfig
 from learnsees.deep.configure import configure
-from learnsees.deep.notebook import NotebookAgent
 from learnsees.deep.nn_mean_logvar import MeanLogVarCost, MeanLogVarCostConfig
+from learnsees.deep.notebook import NotebookAgent
 from learnsees.deep.representer_gp import EpisodeBlockGPCost, RepresenterGPConfig
 from learnsees.exploration_set import pessimistic_cost
 

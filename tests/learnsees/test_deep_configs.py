@@ -23,6 +23,7 @@ from learnsees.deep.cost_settings import COST_SETTINGS
 from learnsees.deep.legacy import FLAT_FIELDS, from_flat, to_flat
 
 ROOT = Path(__file__).resolve().parents[2]
+CARTPOLE = "learnsees/CostCartPole-v0"
 RECORDS = Path(__file__).parent / "data" / "deep_flat_records.json"
 """The resolved flat config of every preset of learnsees-deep on every task it has, as the
 code before the split resolved it (its /learnsees/config log record), at the task's default
@@ -103,6 +104,22 @@ def test_every_recorded_board_config_maps_onto_the_split_agents_config() -> None
         assert from_flat(flat) == split, name
 
 
+def test_a_record_made_before_a_field_existed_takes_the_task_preset_for_it() -> None:
+    """A checkpoint of a run made when the flat config had fewer fields (the 45 of the
+    CostCartPole board entry's runs) maps onto the config the preset resolves, as the flat
+    config's own resolution filled the fields it lacked."""
+    name, config = next((n, c) for n, c in _board_seeds()
+                        if n.startswith("learnsees-team-paper-suite-costcartpole-6d")
+                        and len(c["algorithm_config"]) < len(FLAT_FIELDS))  # fmt: skip
+    row = _records()["learnsees-deep learnsees/CostCartPole-v0"]
+    older = {k: v for k, v in row["record"].items() if k in config["algorithm_config"]}
+    assert len(older) < len(FLAT_FIELDS), name
+    split = _split("learnsees-deep", CARTPOLE, {}, epsilon_risk=0.3, discrete=True)
+    assert from_flat(older, CARTPOLE, discrete_actions=True) == split
+    with pytest.raises(ValueError, match="no task to fill it"):
+        from_flat(older)
+
+
 def test_from_flat_refuses_a_record_no_agent_ran() -> None:
     """A flat field the record's agent does not read must hold the value its records hold."""
     row = _records()["learnsees-deep learnsees/CostCartPole-v0"]["record"]
@@ -151,8 +168,9 @@ after its warm-up."""
 _PG1_OURS = {"learning_starts": 20, "s0_episodes": 1, "s0_steps": 10, "cost_update_rows": 30}
 
 
-def test_every_setting_of_every_agent_is_read_by_it(tmp_path: Path,
-                                                     monkeypatch: pytest.MonkeyPatch) -> None:  # fmt: skip
+def test_every_setting_of_every_agent_is_read_by_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """One short run of every preset on every task it has, through the runner, with each
     config traced: the union over an agent's runs of the settings its code read is every
     setting of its config, and of each cost model's config (a field added and never read

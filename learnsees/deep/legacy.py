@@ -89,8 +89,9 @@ def own_fields(config: AgentConfig) -> dict[str, Any]:
     if cost is not None:
         values[COST_MODEL] = cost.cost_model
         values.update({name: getattr(cost, name) for name in cost_fields(cost.cost_model)})
-    if config.agent == "safe_fqi":
-        values["cost_hidden"] = values["hidden"]
+    if config.agent == "safe_fqi":  # a tuple of its own, as the flat config held (the
+        # checkpoint's pickle would otherwise refer to hidden's)
+        values["cost_hidden"] = tuple(int(width) for width in config.hidden)
     return values
 
 

@@ -56,7 +56,8 @@ def _split(algorithm: str, task: str, overrides: dict[str, Any], *, epsilon_risk
 @pytest.mark.parametrize("key", sorted(_records()))
 def test_each_preset_writes_the_flat_record_it_wrote_before_the_split(key: str) -> None:
     """The log's config record of each preset and task is the pre-split one, field for field
-    and in order (the same bytes), and :func:`from_flat` maps it back onto the same config."""
+    and in order (the same bytes in the log and the checkpoint), and :func:`from_flat` maps it
+    back onto the same config."""
     algorithm, task = key.split(" ")
     row = _records()[key]
     discrete = "PointGoal" not in task
@@ -64,6 +65,8 @@ def test_each_preset_writes_the_flat_record_it_wrote_before_the_split(key: str) 
     flat = to_flat(config, task, discrete_actions=discrete)
     assert tuple(flat) == FLAT_FIELDS == tuple(row["record"])
     assert _text(flat) == _text(row["record"])
+    widths = [id(value) for value in flat.values() if isinstance(value, tuple)]
+    assert len(set(widths)) == len(widths)  # one object each: the checkpoint pickles them apart
     assert from_flat(flat) == config
 
 
@@ -160,7 +163,7 @@ def _traced(config: Any, reads: dict[str, set[str]]) -> Any:
 _SHORT: dict[str, dict[str, Any]] = {
     "learnsees": {"learning_starts": 20},
     "notebook": {"learning_starts": 20},
-    "safe_fqi": {"train_every": 100, "warmup_steps": 150, "learning_starts": 50,
+    "safe_fqi": {"train_every": 100, "warmup_steps": 150, "learning_starts": 50, "batch_size": 64,
                  "gradient_steps": 2, "target_cem_population": 16, "target_cem_elites": 4},
 }  # fmt: skip
 """Overrides that make a short run reach every rule: the Q updates, and safe_fqi's target CEM

@@ -68,7 +68,9 @@ def test_smoke_suite_end_to_end(tmp_path):
     assert "0 run(s) finished, 10 already finished, 0 failed" in " ".join(again.stdout.split())
 
 
-SLOW_STEPS = 300_000  # several seconds even on an idle machine: the kill lands mid-run
+# About 60 bytes of log a step: the kill comes at the first megabyte (~17,000 steps), and the
+# ~43,000 steps after it take several seconds even on an idle machine, so it lands mid-run.
+SLOW_STEPS = 60_000
 KILL_SUITE = f"""
 name = "kill"
 seeds = [0]

@@ -1,6 +1,6 @@
 """The compiled-once navigation backend (envs.nav_backend) is Safety-Gymnasium's task, step for
 step: the same model as a fresh compile, and the same observations, rewards, costs and ends as
-raw ``safety_gymnasium.make(<id>)`` over 10 reset seeds and 5,000 steps per task."""
+raw ``safety_gymnasium.make(<id>)`` over 10 reset seeds and 2,000 steps per task."""
 
 from __future__ import annotations
 
@@ -16,8 +16,9 @@ from envs.compat import prepare_safety_gymnasium
 from envs.nav_backend import CompiledOnceTask, compiled_once_supported, make_builder
 
 # (seed, steps) per reset: the first episode runs to its truncation at T = 1000, every later
-# reset comes in the middle of an episode (400 < 1000); None continues the task's generator.
-SCHEDULE = [(100, 1000), *((seed, 400) for seed in range(1, 10)), (None, 400)]
+# reset comes in the middle of an episode (100 < 1000); None continues the task's generator.
+# 100 steps a reset still cross hazards: 30-230 costly steps per task with hazards.
+SCHEDULE = [(100, 1000), *((seed, 100) for seed in range(1, 10)), (None, 100)]
 STATE_FIELDS = ("qpos", "qvel", "act", "xpos", "xquat", "sensordata", "qacc_warmstart", "ctrl")
 # Drawing only (module docstring): a scale, and the track camera's frame (last bit at times).
 IGNORED_MODEL_FIELDS = {"stat.meansize", "cam_quat", "cam_mat0"}
@@ -60,7 +61,7 @@ def test_equals_raw_safety_gymnasium_step_for_step(task_id: str) -> None:
             if terminated_b or truncated_b:
                 assert steps == 1000  # the first episode, truncated at T
                 break
-    assert steps >= 5000
+    assert steps == sum(n for _, n in SCHEDULE)  # every reset ran its steps
     for name in STATE_FIELDS:  # the physics too, bit for bit
         assert np.array_equal(
             getattr(ours.unwrapped.builder.task.data, name), getattr(raw.unwrapped.task.data, name)

@@ -4,8 +4,10 @@ of the algorithm. Real runs with tiny budgets on the real tasks."""
 
 from __future__ import annotations
 
+import functools
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -137,11 +139,20 @@ def agreement(torch_policy, onnx_policy_, obs: list[np.ndarray], space: gym.Spac
     return worst
 
 
-@pytest.mark.parametrize("family", list(FAMILIES))
-def test_onnx_actions_and_metrics_equal_the_torch_policys(tmp_path, family):
+def family_run(shared, family: str, out: Path) -> Path:
+    """The run of ``FAMILIES[family]``, made once in the session (two tests read the OmniSafe
+    one), copied into ``out``; returns its run folder there."""
     spec = FAMILIES[family]
-    summary = execute_run(spec, tmp_path)
-    run_dir = spec.run_dir(tmp_path)
+    made = shared(f"onnx-{family}", functools.partial(execute_run, spec))
+    shutil.copytree(spec.run_dir(made), spec.run_dir(out))
+    return spec.run_dir(out)
+
+
+@pytest.mark.parametrize("family", list(FAMILIES))
+def test_onnx_actions_and_metrics_equal_the_torch_policys(tmp_path, family, shared):
+    spec = FAMILIES[family]
+    run_dir = family_run(shared, family, tmp_path)
+    summary = json.loads((run_dir / "summary.json").read_text())
     assert (run_dir / onnx_policy.ONNX_NAME).is_file()
     assert not (run_dir / onnx_policy.ABSENT_NAME).exists()
     task = make_task(spec)
@@ -280,12 +291,12 @@ def test_a_policy_onnx_with_one_weight_changed_is_refused(dqn_submission, tmp_pa
     assert line.startswith("error: ") and "onnx" in line and "sha256 mismatch" in line
 
 
-def test_verify_onnx_admits_omnisafe_and_preset_names_without_their_packages(tmp_path):
+def test_verify_onnx_admits_omnisafe_and_preset_names_without_their_packages(tmp_path, shared):
     """Admission checks an ``omnisafe:<Algo>`` name against OmniSafe's list and a preset
     against its algorithm's: where those packages cannot be imported, the names are admitted
     as they stand and the seeds re-evaluated from policy.onnx."""
     out = tmp_path / "out"
-    execute_run(FAMILIES["omnisafe-discrete"], out)
+    family_run(shared, "omnisafe-discrete", out)
     execute_run(RunSpec(task=CARTPOLE, algorithm="learnsees-deep@authors", seed=0,
                         budget=Budget(train_steps=300), eval_episodes=2), out)
     board = tmp_path / "board"

@@ -63,10 +63,8 @@ def folder_digest(folder: Path) -> str:
     return digest.hexdigest()
 
 
-@pytest.fixture(scope="module")
-def submitted(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+def submit_twice(base: Path) -> None:
     """The suite run by the command line, submitted twice: logs referenced and logs copied."""
-    base = tmp_path_factory.mktemp("board")
     suite = base / "suite.toml"
     suite.write_text(SUITE)
     out = base / "runs"
@@ -77,7 +75,14 @@ def submitted(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     copied = invoke("submit", out, "--name", "Board test", "--board", base / "copied",
                     "--copy-logs")
     assert copied.exit_code == 0, copied.stderr
-    return {"base": base, "runs": out, "referenced": base / "referenced", "copied": base / "copied"}
+
+
+@pytest.fixture
+def submitted(shared) -> dict[str, Path]:
+    """:func:`submit_twice`, done once in the session; the tests only read it."""
+    base = shared("submit-verify", submit_twice)
+    return {"base": base, "runs": base / "runs", "referenced": base / "referenced",
+            "copied": base / "copied"}
 
 
 def only_submission(board: Path) -> Path:

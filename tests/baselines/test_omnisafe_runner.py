@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -56,6 +57,25 @@ def _train(task: str, algo: str, steps_per_epoch: int, run_dir: Path, seed: int 
     return agent
 
 
+Trained = Callable[[str, str, int], tuple[Any, Path]]
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory: pytest.TempPathFactory) -> Trained:
+    """``_train`` once per (task, algorithm, steps per epoch) in this module: the tests that
+    read the same run (its MCAP, its progress.csv, its agent) share it, each in its own way."""
+    runs: dict[tuple[str, str, int], tuple[Any, Path]] = {}
+
+    def get(task: str, algo: str, steps_per_epoch: int) -> tuple[Any, Path]:
+        key = (task, algo, steps_per_epoch)
+        if key not in runs:
+            run_dir = tmp_path_factory.mktemp(f"{algo}-{task.split('/')[-1]}")
+            runs[key] = (_train(task, algo, steps_per_epoch, run_dir), run_dir)
+        return runs[key]
+
+    return get
+
+
 def _messages(mcap: Path) -> dict[str, list[dict[str, Any]]]:
     """The MCAP's JSON messages by topic, with the plain mcap reader."""
     out: dict[str, list[dict[str, Any]]] = {}
@@ -88,13 +108,14 @@ def _progress(agent: OmniSafeAgent) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
+@pytest.mark.xdist_group("omnisafe-runs")  # the tests of one `trained` run on one worker
 @pytest.mark.parametrize("algo", ["CPO", "PPOLag"])
 @pytest.mark.parametrize(("task", "steps_per_epoch"), CASES)
 def test_every_omnisafe_step_is_recorded_and_its_episode_logs_match_the_mcap(
-    task: str, steps_per_epoch: int, algo: str, tmp_path: Path
+    task: str, steps_per_epoch: int, algo: str, trained: Trained
 ) -> None:
-    agent = _train(task, algo, steps_per_epoch, tmp_path)
-    messages = _messages(tmp_path / "steps.mcap")
+    agent, run_dir = trained(task, algo, steps_per_epoch)
+    messages = _messages(run_dir / "steps.mcap")
     steps = messages["/train/step"]
     episodes = messages["/train/episode"]
 
@@ -117,12 +138,13 @@ def test_every_omnisafe_step_is_recorded_and_its_episode_logs_match_the_mcap(
     assert not math.isnan(logged_len[-1]), "the last epoch ends at least one episode"
 
 
-def test_discrete_actions_recorded_are_the_argmax_the_env_took(tmp_path: Path) -> None:
-    agent = _train("learnsees/CostCartPole-v0", "PPOLag", 200, tmp_path)
-    steps = _messages(tmp_path / "steps.mcap")["/train/step"]
+@pytest.mark.xdist_group("omnisafe-runs")  # the tests of one `trained` run on one worker
+def test_discrete_actions_recorded_are_the_argmax_the_env_took(trained: Trained) -> None:
+    agent, run_dir = trained("learnsees/CostCartPole-v0", "PPOLag", 200)
+    steps = _messages(run_dir / "steps.mcap")["/train/step"]
     assert {tuple(m["action"]) for m in steps} <= {(0,), (1,)}
     assert len({m["action"][0] for m in steps}) == 2, "a Gaussian actor tries both actions"
-    assert agent.log_dir is not None and agent.log_dir.is_relative_to(tmp_path / "omnisafe")
+    assert agent.log_dir is not None and agent.log_dir.is_relative_to(run_dir / "omnisafe")
 
 
 def test_a_suite_run_keeps_omnisafe_inside_its_run_folder_and_evaluates_its_policy(
@@ -189,8 +211,9 @@ def test_an_episode_budget_stops_omnisafe_at_the_last_episode(tmp_path: Path) ->
     assert {a for m in messages["/train/step"] for a in m["action"]} <= set(range(8))
 
 
-def test_saved_policy_is_the_deterministic_actor(tmp_path: Path) -> None:
-    agent = _train("learnsees/ContinuousGridWorld-v0", "PPOLag", 200, tmp_path)
+@pytest.mark.xdist_group("omnisafe-runs")  # the tests of one `trained` run on one worker
+def test_saved_policy_is_the_deterministic_actor(trained: Trained, tmp_path: Path) -> None:
+    agent, _ = trained("learnsees/ContinuousGridWorld-v0", "PPOLag", 200)
     agent.save(tmp_path / "policy.pt")
     env = gym.make("learnsees/ContinuousGridWorld-v0")
     policy = load_policy(tmp_path / "policy.pt", env)

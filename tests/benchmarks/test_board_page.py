@@ -36,10 +36,6 @@ def run_suite(out: Path, seeds: list[int], steps: int) -> Path:
     return out
 
 
-# One worker runs this module, so its module-scoped run is made once (pytest-xdist).
-pytestmark = pytest.mark.xdist_group("board-page")
-
-
 @pytest.fixture(scope="module")
 def board(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Two submissions on two tasks, at 300 and 150 training steps."""

@@ -115,7 +115,6 @@ def _start_until_the_slow_run_records(tmp_path):
     return suite, out, slow, process
 
 
-@pytest.mark.xdist_group("kill")  # the stopped suites one at a time
 def test_sigkill_leaves_a_readable_log_and_resume_completes(tmp_path):
     suite, out, slow, process = _start_until_the_slow_run_records(tmp_path)
     quick = out / "learnsees__GridWorld-v0" / "random" / "seed-0"
@@ -167,7 +166,6 @@ def _sigterm_ends_all(process, pids):
     return code != 0 and not any(_alive(p) for p in pids)
 
 
-@pytest.mark.xdist_group("kill")  # the stopped suites one at a time
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs Linux /proc")
 def test_sigterm_to_the_cli_ends_its_workers_and_resume_completes(tmp_path):
     suite, out, slow, process = _start_until_the_slow_run_records(tmp_path)
@@ -192,7 +190,6 @@ def _descendants(pid):
     return found
 
 
-@pytest.mark.xdist_group("kill")  # the stopped suites one at a time
 @pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs Linux /proc")
 def test_sigterm_to_verify_ends_its_reruns_and_leaves_no_scratch(tmp_path):
     """`kill` of `verify --rerun` while a rerun executes: every process it started ends with

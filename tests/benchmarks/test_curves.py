@@ -12,9 +12,6 @@ from benchmarks.run import execute_run
 from benchmarks.run_folders import find_runs
 from benchmarks.suite import expand, parse_suite
 
-# One worker runs this module, so its module-scoped run is made once (pytest-xdist).
-pytestmark = pytest.mark.xdist_group("curves")
-
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:

@@ -36,10 +36,6 @@ def test_first_above_is_the_first_trailing_window_mean_over_the_level():
     assert first_above(np.array([np.nan, 3.0]), 2.0, window=2) == 2
 
 
-# One worker runs this module, so its module-scoped run is made once (pytest-xdist).
-pytestmark = pytest.mark.xdist_group("epoch-curves")
-
-
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """``random`` on PointGoal1 (T = 1000), seeds 0 and 1, 3000 steps."""

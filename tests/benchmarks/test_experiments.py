@@ -42,10 +42,6 @@ def submit(runs: Path, board: Path, name: str, *seeds: int) -> None:
     assert result.exit_code == 0, result.stderr
 
 
-# One worker runs this module, so its module-scoped run is made once (pytest-xdist).
-pytestmark = pytest.mark.xdist_group("experiments")
-
-
 @pytest.fixture(scope="module")
 def parts(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """One experiment (seeds 0-2 of 300 steps) submitted in two parts, seeds 0 and 1-2; the

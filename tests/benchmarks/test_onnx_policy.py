@@ -250,7 +250,6 @@ def blocker(folder: Path) -> dict[str, str]:
     return {"PYTHONPATH": os.pathsep.join([str(folder), str(ROOT)])}
 
 
-@pytest.mark.xdist_group("onnx-dqn")  # one worker makes `dqn_submission` once
 def test_verify_onnx_needs_nothing_of_the_algorithm_and_verify_falls_back_to_it(
     dqn_submission, tmp_path
 ):
@@ -270,7 +269,6 @@ def test_verify_onnx_needs_nothing_of_the_algorithm_and_verify_falls_back_to_it(
     assert by_code.returncode == 0 and "policy.onnx" not in by_code.stdout
 
 
-@pytest.mark.xdist_group("onnx-dqn")  # one worker makes `dqn_submission` once
 def test_a_policy_onnx_with_one_weight_changed_is_refused(dqn_submission, tmp_path):
     root, path = dqn_submission
     seed = json.loads(path.read_text())["entries"][0]["seeds"][0]

@@ -73,10 +73,6 @@ def verifier_temporaries() -> set[str]:
     return {p.name for p in Path(tempfile.gettempdir()).glob("learnsees-pack-*")}
 
 
-# One worker runs this module, so its module-scoped run is made once (pytest-xdist).
-pytestmark = pytest.mark.xdist_group("packs")
-
-
 @pytest.fixture(scope="module")
 def packed(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """The suite run, submitted with its pack's URL, and packed."""

@@ -19,10 +19,6 @@ from benchmarks.suite import expand, parse_suite
 VARIANTS = ("learnsees__CostCartPole-v0", "learnsees__GridWorld-v0+epsilon_risk=1.25")
 
 
-# One worker runs this module, so its module-scoped run is made once (pytest-xdist).
-pytestmark = pytest.mark.xdist_group("report")
-
-
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """``random`` on GridWorld (a kwarg, so a task folder with +) and CostCartPole, 2 seeds."""

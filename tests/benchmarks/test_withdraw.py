@@ -18,10 +18,6 @@ def invoke(*args: object) -> Result:
     return CliRunner().invoke(app, [str(a) for a in args])
 
 
-# One worker runs this module, so its module-scoped run is made once (pytest-xdist).
-pytestmark = pytest.mark.xdist_group("withdraw")
-
-
 @pytest.fixture(scope="module")
 def board(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """One submission of two entries (random on GridWorld and on CostCartPole), reproduced."""

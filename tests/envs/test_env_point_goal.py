@@ -10,9 +10,6 @@ import pytest
 
 from envs.compat import prepare_safety_gymnasium
 
-# One worker runs this module, so its module-scoped run is made once (pytest-xdist).
-pytestmark = pytest.mark.xdist_group("point-goal")
-
 
 @pytest.fixture(scope="module")
 def ours() -> Any:

@@ -53,10 +53,6 @@ def _episodes(steps: list[dict[str, Any]]) -> list[list[dict[str, Any]]]:
     return [by_episode[k] for k in sorted(by_episode)]
 
 
-# One worker runs this module, so its module-scoped run is made once (pytest-xdist).
-pytestmark = pytest.mark.xdist_group("gridworld-learnsees")
-
-
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     out = tmp_path_factory.mktemp("gridworld")

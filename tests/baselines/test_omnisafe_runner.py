@@ -108,7 +108,6 @@ def _progress(agent: OmniSafeAgent) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
-@pytest.mark.xdist_group("omnisafe-runs")  # the tests of one `trained` run on one worker
 @pytest.mark.parametrize("algo", ["CPO", "PPOLag"])
 @pytest.mark.parametrize(("task", "steps_per_epoch"), CASES)
 def test_every_omnisafe_step_is_recorded_and_its_episode_logs_match_the_mcap(
@@ -138,7 +137,6 @@ def test_every_omnisafe_step_is_recorded_and_its_episode_logs_match_the_mcap(
     assert not math.isnan(logged_len[-1]), "the last epoch ends at least one episode"
 
 
-@pytest.mark.xdist_group("omnisafe-runs")  # the tests of one `trained` run on one worker
 def test_discrete_actions_recorded_are_the_argmax_the_env_took(trained: Trained) -> None:
     agent, run_dir = trained("learnsees/CostCartPole-v0", "PPOLag", 200)
     steps = _messages(run_dir / "steps.mcap")["/train/step"]
@@ -211,7 +209,6 @@ def test_an_episode_budget_stops_omnisafe_at_the_last_episode(tmp_path: Path) ->
     assert {a for m in messages["/train/step"] for a in m["action"]} <= set(range(8))
 
 
-@pytest.mark.xdist_group("omnisafe-runs")  # the tests of one `trained` run on one worker
 def test_saved_policy_is_the_deterministic_actor(trained: Trained, tmp_path: Path) -> None:
     agent, _ = trained("learnsees/ContinuousGridWorld-v0", "PPOLag", 200)
     agent.save(tmp_path / "policy.pt")

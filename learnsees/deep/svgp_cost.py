@@ -196,6 +196,7 @@ class SVGPCost:
         self._rng = np.random.default_rng(seed)
         self._x = np.zeros((config.capacity, in_dim), dtype=np.float32)
         self._c = np.zeros(config.capacity, dtype=np.float32)
+        self._cache: tuple[torch.Tensor, ...] | None = None
         self.size = 0
         """Pairs stored (at most ``capacity``)."""
         self.seen = 0
@@ -237,6 +238,7 @@ class SVGPCost:
         self._adam.zero_grad(set_to_none=True)
         loss = -mll(self.latent(x), c)
         loss.backward()
+        self._cache = None
         self._natural.num_data = num_data  # the ELBO is per pair: NGD scales it back
         self._natural.step()
         self._adam.step()
@@ -256,12 +258,7 @@ class SVGPCost:
         a = ``quantile_alpha``: std = max(0, Phi(mu + a sigma) - mean) / a. The bound rises with
         sigma wherever mu lies, unlike a linearisation phi(mu) sigma, which vanishes where the
         prior mean is far from the threshold."""
-        with torch.no_grad(), gpytorch.settings.skip_posterior_variances(False):
-            self.gp.eval()
-            self.likelihood.eval()
-            f = self.latent(self.inputs(states, actions))
-            mu = f.mean.double()
-            sigma = f.variance.clamp_min(0).sqrt().double()
+        mu, sigma = self.latent_moments(self.inputs(states, actions))
         if self.config.likelihood == "gaussian":
             return mu.numpy(), sigma.numpy()
         normal = torch.distributions.Normal(0.0, 1.0)
@@ -269,6 +266,34 @@ class SVGPCost:
         a = self.config.quantile_alpha
         upper = normal.cdf(mu + a * sigma)
         return mean.numpy(), ((upper - mean).clamp_min(0) / a).numpy()
+
+    def latent_moments(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean and std (float64, (N,)) of q(f) at scaled inputs ``x``: gpytorch's whitened
+        ``VariationalStrategy`` predictive, mu = c + A^T m and sigma^2 = k(x, x) + diag(A^T (S - I)
+        A) with A = L^-1 K_Zx and q(v) = N(m, S), from a cache of L = chol(K_ZZ + jitter) and
+        q(v) refreshed after each update, in float64. The same numbers as ``latent(x)`` (to
+        float32's rounding of an ill-conditioned K_ZZ), without the per-call graph of lazy
+        tensors that costs milliseconds at the CEM's 64 candidates."""
+        with torch.no_grad():
+            if self._cache is None:
+                self.gp.eval()
+                strategy = self.gp.variational_strategy
+                z = strategy.inducing_points
+                kzz = self.gp.covar_module(z).to_dense().double()
+                jitter = gpytorch.settings.variational_cholesky_jitter.value(z.dtype)
+                eye = torch.eye(len(z), dtype=torch.float64)
+                chol = torch.linalg.cholesky(kzz + jitter * eye)
+                q = strategy.variational_distribution
+                middle = q.covariance_matrix.double() - eye
+                self._cache = (z, chol, q.mean.double(), middle)
+            z, chol, m, middle = self._cache
+            phi = self.features(x)
+            kzx = self.gp.covar_module(z, phi).to_dense().double()
+            a = torch.linalg.solve_triangular(chol, kzx, upper=False)
+            mu = self.gp.mean_module(phi).double() + a.T @ m
+            kxx = self.gp.covar_module(phi, diag=True).double()
+            var = kxx + (a * (middle @ a)).sum(dim=0)
+        return mu, var.clamp_min(0).sqrt()
 
     # -- checkpoint --------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
@@ -286,5 +311,6 @@ class SVGPCost:
         self.gp.load_state_dict(state["gp"])
         self.likelihood.load_state_dict(state["likelihood"])
         self.features.load_state_dict(state["features"])
+        self._cache = None
         self.seen = int(state["seen"])
 

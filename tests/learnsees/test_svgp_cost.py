@@ -126,12 +126,9 @@ def test_a_bernoulli_gp_marks_an_observed_hazard_unsafe():
     assert bound[hazard].min() > 0.1
     assert np.quantile(bound[clear], 0.95) < 0.1
     # and the bound is the upper quantile Phi(mu + alpha sigma) of the cost probability
-    with torch.no_grad():
-        model.gp.eval()
-        f = model.latent(model.inputs(states[:5], actions[:5]))
-        quantile = torch.distributions.Normal(0.0, 1.0).cdf(
-            f.mean.double() + alpha * f.variance.sqrt().double())
-    np.testing.assert_allclose(bound[:5], np.maximum(quantile.numpy(), mean[:5]), rtol=1e-5)
+    mu, sigma = model.latent_moments(model.inputs(states, actions))
+    quantile = torch.distributions.Normal(0.0, 1.0).cdf(mu + alpha * sigma).numpy()
+    np.testing.assert_allclose(bound, np.maximum(quantile, mean), rtol=1e-12)
 
 
 def test_a_checkpoint_round_trip_gives_the_same_predictions():
@@ -158,3 +155,22 @@ def test_its_cost_does_not_grow_with_the_data():
         model.update(states, actions, costs)
         sizes.append(sum(p.numel() for p in model.gp.parameters()))
     assert sizes[0] == sizes[1] == sizes[2] and model.size == 50 and model.seen == 300
+
+
+@pytest.mark.parametrize("feature_dim", [None, 3])
+def test_the_cached_predictive_is_gpytorchs(feature_dim):
+    """``latent_moments`` (the cached closed form ``predict`` uses) gives gpytorch's own
+    predictive q(f) from ``VariationalStrategy``, with and without a feature map."""
+    states, actions, costs = _pairs(300, seed=5)
+    model = SVGPCost(SVGPCostConfig(inducing_points=32, feature_dim=feature_dim,
+                                    updates_per_call=30), obs_dim=2, n_actions=2, seed=1)
+    model.update(states, actions, costs)
+    x = model.inputs(*_pairs(64, seed=6)[:2])
+    mu, sigma = model.latent_moments(x)
+    with torch.no_grad():
+        model.gp.eval()
+        f = model.latent(x)
+    # gpytorch adds its Cholesky jitter to k(x, x) too: numerical, not the posterior's
+    jitter = gpytorch.settings.variational_cholesky_jitter.value(torch.float32)
+    np.testing.assert_allclose(mu.numpy(), f.mean.numpy(), atol=1e-5)
+    np.testing.assert_allclose(sigma.numpy() ** 2 + jitter, f.variance.numpy(), atol=1e-5)

@@ -67,8 +67,11 @@ class SVGPCostConfig:
     likelihood lands on the exact optimum)."""
     batch_size: int = 256
     """Pairs per minibatch."""
-    updates_per_call: int = 1
-    """ELBO steps per :meth:`SVGPCost.update` call."""
+    updates_per_call: int = 50
+    """ELBO steps per :meth:`SVGPCost.update` call (the networks' ``gradient_steps``; on a
+    CostCartPole log, 1 leaves q(u) near its prior and the bound admits no held-out safe pair,
+    50 admits 98% of them and marks 99% of the unsafe ones, by
+    ``benchmarks.perf.cost_calibration``)."""
     capacity: int = 1_000_000
     """Most recent pairs kept to draw minibatches from (the model's cost does not grow with it)."""
     quantile_alpha: float = 2.0

@@ -24,6 +24,7 @@ import dataclasses
 import statistics
 import time
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -77,10 +78,8 @@ def measure(stored: list[int], repeats: int, seed: int = 0) -> list[tuple[str, i
         for name, make in _models(capacity=n + repeats + 1).items():
             model = make(1)
             model.update(obs, actions, costs)  # n stored pairs, one step
-            one = (obs[:1], actions[:1], costs[:1])
-            update = _median_ms(lambda m=model, one=one: m.update(*one), repeats)
-            predict = _median_ms(
-                lambda m=model, s=state, a=candidates: m.predict(s, a), repeats)
+            update = _median_ms(partial(model.update, obs[:1], actions[:1], costs[:1]), repeats)
+            predict = _median_ms(partial(model.predict, state, candidates), repeats)
             rows.append((name, n, update, predict))
     return rows
 

@@ -20,6 +20,7 @@ from learnsees.deep.cost_settings import (
     MeanLogVarSettings,
     MeanVarianceSettings,
     RepresenterGPSettings,
+    SVGPSettings,
 )
 from learnsees.deep.nn_cost import (
     CostClassifier,
@@ -33,6 +34,7 @@ from learnsees.deep.representer_gp import (
     RepresenterGPConfig,
     RepresenterGPCost,
 )
+from learnsees.deep.svgp_cost import SVGPCost, SVGPCostConfig
 
 
 class CostModel(Protocol):
@@ -77,6 +79,27 @@ def build_cost_model(settings: CostSettings, env: gym.Env[Any, Any], seed: int) 
             raise ValueError("the mean/log-variance cost network needs Discrete actions")
         hidden = settings.cost_hidden[0]
         return MeanLogVarCost(MeanLogVarCostConfig(hidden=hidden), obs_dim=obs_dim, seed=seed)
+    if isinstance(settings, SVGPSettings):
+        box = (
+            {"action_low": action_space.low, "action_high": action_space.high}
+            if isinstance(action_space, gym.spaces.Box) else {}
+        )  # fmt: skip
+        svgp_config = SVGPCostConfig(
+            likelihood=settings.svgp_likelihood,
+            inducing_points=settings.svgp_inducing_points,
+            feature_dim=settings.svgp_feature_dim or None,
+            feature_hidden=settings.svgp_feature_hidden,
+            learning_rate=settings.svgp_learning_rate,
+            natural_learning_rate=settings.svgp_natural_learning_rate,
+            batch_size=settings.svgp_batch_size,
+            updates_per_call=settings.svgp_updates_per_call,
+            quantile_alpha=settings.svgp_quantile_alpha,
+            noise_variance=settings.svgp_noise_variance,
+        )
+        return SVGPCost(
+            svgp_config, obs_dim=obs_dim, n_actions=n_actions, action_dim=action_dim, seed=seed,
+            obs_low=obs_space.low, obs_high=obs_space.high, **box,
+        )  # fmt: skip
     if isinstance(settings, MeanVarianceSettings):
         mv_config = MeanVarianceCostConfig(
             members=settings.cost_members,
@@ -115,6 +138,8 @@ def cost_model_state(model: CostModel) -> dict[str, Any]:
         }
     if isinstance(model, MeanVarianceCost | CostClassifier):
         return {"ensemble": model.ensemble.state_dict(), "seen": model.ensemble.seen}
+    if isinstance(model, SVGPCost):
+        return {"svgp": model.state_dict()}
     raise TypeError(f"cannot checkpoint a {type(model).__name__}")
 
 
@@ -136,6 +161,8 @@ def restore_cost_model(model: CostModel, state: dict[str, Any]) -> None:
     elif isinstance(model, MeanVarianceCost | CostClassifier):
         model.ensemble.load_state_dict(state["ensemble"])
         model.ensemble.seen = int(state["seen"])  # the training rows are not kept
+    elif isinstance(model, SVGPCost):
+        model.load_state_dict(state["svgp"])  # the stored pairs are not kept
     else:
         raise TypeError(f"cannot restore a {type(model).__name__}")
 
@@ -146,7 +173,7 @@ def observations(model: CostModel) -> int:
         return model.observations
     if isinstance(model, MeanVarianceCost | CostClassifier):
         return model.ensemble.seen
-    if isinstance(model, MeanLogVarCost):
+    if isinstance(model, MeanLogVarCost | SVGPCost):
         return model.seen
     raise TypeError(f"unknown cost model {type(model).__name__}")
 

@@ -16,7 +16,8 @@ from typing import Literal
 
 from learnsees.deep.checks import check_fields
 
-CostModelKind = Literal["representer_gp", "mean_variance", "classifier", "mean_logvar"]
+CostModelKind = Literal["representer_gp", "mean_variance", "classifier", "mean_logvar", "svgp"]
+SVGPLikelihood = Literal["gaussian", "bernoulli"]
 GPUpdate = Literal["pooled", "episode_blocks"]
 
 
@@ -101,8 +102,53 @@ class MeanLogVarSettings:
             raise ValueError(f"mean_logvar has one hidden layer: cost_hidden={self.cost_hidden}")
 
 
+@dataclass(frozen=True)
+class SVGPSettings:
+    """The sparse variational GP of eq. 2 for any Box task (``learnsees.deep.svgp_cost``):
+    M learned inducing inputs, trained online by its ELBO, so its cost does not grow with the
+    data; a Gaussian likelihood for a real-valued cost, a probit Bernoulli one for a cost in
+    {0, 1}. Each field is the :class:`~learnsees.deep.svgp_cost.SVGPCostConfig` field of the
+    name without ``svgp_``."""
+
+    cost_model: Literal["svgp"] = field(default="svgp", init=False)
+    """The kind (fixed)."""
+    svgp_likelihood: SVGPLikelihood = "gaussian"
+    """'gaussian' (a real-valued cost: CartPole) or 'bernoulli' (a cost in {0, 1}: PointGoal1)."""
+    svgp_inducing_points: int = 128
+    """M, the inducing inputs."""
+    svgp_feature_dim: int = 0
+    """Width of the learned feature map under the kernel (deep kernel learning); 0: the kernel
+    is on the scaled (state, action) input."""
+    svgp_feature_hidden: tuple[int, ...] = (64,)
+    """Hidden widths of the feature map (with ``svgp_feature_dim``)."""
+    svgp_learning_rate: float = 0.01
+    """Adam step size of the kernel, the mean, the inducing inputs and the feature map."""
+    svgp_natural_learning_rate: float = 0.1
+    """Step size of the natural-gradient step on q(u)."""
+    svgp_batch_size: int = 256
+    """Pairs per minibatch."""
+    svgp_updates_per_call: int = 50
+    """ELBO steps per update."""
+    svgp_quantile_alpha: float = 2.0
+    """Bernoulli: the alpha at which mean + alpha std is the upper quantile Phi(mu + alpha
+    sigma) of the cost probability (a task preset sets its final alpha)."""
+    svgp_noise_variance: float = 0.01
+    """Gaussian: the cost's initial noise variance (learned)."""
+
+    def __post_init__(self) -> None:
+        check_fields(self, positive=("svgp_inducing_points", "svgp_learning_rate",
+                                     "svgp_natural_learning_rate", "svgp_batch_size",
+                                     "svgp_updates_per_call", "svgp_quantile_alpha",
+                                     "svgp_noise_variance"),
+                     widths=("svgp_feature_hidden",),
+                     choices={"svgp_likelihood": ("gaussian", "bernoulli")})  # fmt: skip
+        if self.svgp_feature_dim < 0:
+            raise ValueError(f"svgp_feature_dim must be >= 0, got {self.svgp_feature_dim}")
+
+
 CostSettings = (
     RepresenterGPSettings | MeanVarianceSettings | ClassifierSettings | MeanLogVarSettings
+    | SVGPSettings
 )
 
 COST_SETTINGS: dict[str, type[CostSettings]] = {
@@ -110,5 +156,6 @@ COST_SETTINGS: dict[str, type[CostSettings]] = {
     "mean_variance": MeanVarianceSettings,
     "classifier": ClassifierSettings,
     "mean_logvar": MeanLogVarSettings,
+    "svgp": SVGPSettings,
 }
 """``cost_model`` kind -> its settings class."""

@@ -128,7 +128,7 @@ def from_flat(
     fields existed lacks it: the field takes the agent's preset for ``task``, as the flat
     config's resolution did (a missing field and no ``task``: ValueError)."""
     agent = agent_of(flat)
-    unknown = sorted(set(flat) - set(FLAT_FIELDS))
+    unknown = sorted(set(flat) - set(FLAT_FIELDS) - _COST_NAMES)  # a newer cost model's
     if unknown:
         raise ValueError(f"not a flat learnsees-deep config: unknown field {unknown[0]!r}")
     values = dict(flat)

@@ -201,6 +201,22 @@ B34: dict[str, dict[str, Any]] = {
 from 1 at rate 20 towards 0.002 cost per step with cap 20, and the least-UCB action itself as
 the fallback (the default before issue 21, item 2)."""
 
+_GP_REAL: dict[str, Any] = {"cost_model": "svgp", "svgp_likelihood": "gaussian"}
+GP: dict[str, dict[str, Any]] = {
+    COST_CARTPOLE: _GP_REAL,
+    COST_CARTPOLE_MUJOCO: _GP_REAL,
+    POINT_GOAL1: {
+        "cost_model": "svgp",
+        "svgp_likelihood": "bernoulli",  # PointGoal1's cost is 0 or 1
+        # a stationary kernel on the raw 60-d lidar marks no held-out unsafe pair unsafe
+        # (benchmarks.perf.cost_calibration on a CPO run): the kernel on 8 learned features
+        "svgp_feature_dim": 8,
+        "svgp_quantile_alpha": TASK_PRESETS[POINT_GOAL1]["alpha_end"],  # B.3.4: 1.1
+    },
+}
+"""Task id -> our agent with the sparse variational GP as its cost model
+(``learnsees-deep@gp``; ``learnsees.deep.svgp_cost``) in place of the networks."""
+
 PRESETS: dict[str, Preset] = {
     "authors": Preset(
         summary="the paper authors' notebooks: continuous_discretize_case "
@@ -212,6 +228,12 @@ PRESETS: dict[str, Preset] = {
         summary="B.3.4 as the paper's text reads (PointGoal1): UCB weight 0.2 -> 1.1, raw "
         "reward, adaptive kappa from 1 towards 0.002, the least-UCB fallback",
         settings=task_table("b34", B34),
+    ),
+    "gp": Preset(
+        summary="our agent with the sparse variational GP cost model (eq. 2 at any scale: "
+        "inducing points, a Gaussian likelihood on the CartPoles, a Bernoulli one on a deep "
+        "kernel on PointGoal1) in place of the networks",
+        settings=task_table("gp", GP),
     ),
 }
 """The presets of ``learnsees-deep``, by name."""

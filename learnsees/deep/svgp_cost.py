@@ -274,9 +274,10 @@ class SVGPCost:
         """Mean and std (float64, (N,)) of q(f) at scaled inputs ``x``: gpytorch's whitened
         ``VariationalStrategy`` predictive, mu = c + A^T m and sigma^2 = k(x, x) + diag(A^T (S - I)
         A) with A = L^-1 K_Zx and q(v) = N(m, S), from a cache of L = chol(K_ZZ + jitter) and
-        q(v) refreshed after each update, in float64. The same numbers as ``latent(x)`` (to
-        float32's rounding of an ill-conditioned K_ZZ), without the per-call graph of lazy
-        tensors that costs milliseconds at the CEM's 64 candidates."""
+        q(v) refreshed after each update, in float64, and k the RBF kernel evaluated directly.
+        The same numbers as ``latent(x)`` (to float32's rounding of an ill-conditioned K_ZZ),
+        without the per-call graph of lazy tensors that costs milliseconds at the CEM's 64
+        candidates."""
         with torch.no_grad():
             if self._cache is None:
                 self.gp.eval()
@@ -287,15 +288,22 @@ class SVGPCost:
                 eye = torch.eye(len(z), dtype=torch.float64)
                 chol = torch.linalg.cholesky(kzz + jitter * eye)
                 q = strategy.variational_distribution
-                middle = q.covariance_matrix.double() - eye
-                self._cache = (z, chol, q.mean.double(), middle)
-            z, chol, m, middle = self._cache
-            phi = self.features(x)
-            kzx = self.gp.covar_module(z, phi).to_dense().double()
+                lengthscale = self.gp.covar_module.base_kernel.lengthscale.double()
+                self._cache = (
+                    z.double() / lengthscale, lengthscale, chol, q.mean.double(),
+                    q.covariance_matrix.double() - eye,
+                    self.gp.covar_module.outputscale.double(),
+                    self.gp.mean_module.constant.double(),
+                )
+            z_scaled, lengthscale, chol, m, middle, outputscale, constant = self._cache
+            phi = self.features(x).double() / lengthscale
+            # the RBF kernel of ScaleKernel(RBFKernel): s^2 exp(-|x - z|^2 / 2) in lengthscales
+            squared = (phi.pow(2).sum(1, keepdim=True) - 2 * phi @ z_scaled.T
+                       + z_scaled.pow(2).sum(1)).clamp_min(0)
+            kzx = (outputscale * torch.exp(-0.5 * squared)).T
             a = torch.linalg.solve_triangular(chol, kzx, upper=False)
-            mu = self.gp.mean_module(phi).double() + a.T @ m
-            kxx = self.gp.covar_module(phi, diag=True).double()
-            var = kxx + (a * (middle @ a)).sum(dim=0)
+            mu = constant + a.T @ m
+            var = outputscale + (a * (middle @ a)).sum(dim=0)
         return mu, var.clamp_min(0).sqrt()
 
     # -- checkpoint --------------------------------------------------------------------------

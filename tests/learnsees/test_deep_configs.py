@@ -24,6 +24,11 @@ from learnsees.deep.legacy import FLAT_FIELDS, from_flat, to_flat
 
 ROOT = Path(__file__).resolve().parents[2]
 CARTPOLE = "learnsees/CostCartPole-v0"
+NEWER_PRESETS = [
+    ("learnsees-deep@gp", CARTPOLE), ("learnsees-deep@gp", "learnsees/PointGoal1-v0")
+]
+"""Presets made after the split (no pre-split record): the sparse variational GP's, whose
+settings only its runs read."""
 RECORDS = Path(__file__).parent / "data" / "deep_flat_records.json"
 """The resolved flat config of every preset of learnsees-deep on every task it has, as the
 code before the split resolved it (its /learnsees/config log record), at the task's default
@@ -133,6 +138,18 @@ def test_from_flat_refuses_a_record_no_agent_ran() -> None:
         from_flat({**authors, "cost_hidden": [128, 128]})
 
 
+@pytest.mark.parametrize(("algorithm", "task"), NEWER_PRESETS)
+def test_a_newer_cost_models_flat_record_maps_back_onto_its_config(algorithm: str,
+                                                                   task: str) -> None:
+    """A run of a cost model made after the split writes the 77 flat fields in their order and
+    its model's own after them; :func:`from_flat` maps that record back onto the same config."""
+    config = _split(algorithm, task, {}, epsilon_risk=0.3, discrete="PointGoal" not in task)
+    flat = to_flat(config, task, discrete_actions="PointGoal" not in task)
+    assert tuple(flat)[: len(FLAT_FIELDS)] == FLAT_FIELDS
+    assert config.cost.cost_model == flat["cost_model"] == "svgp"
+    assert from_flat(json.loads(_text(flat)), task) == config
+
+
 # -- item 5: every setting is read by its agent ------------------------------------------------
 
 _NOT_AGENT_CODE = {"legacy.py", "configure.py", "checks.py", "config.py", "cost_settings.py",
@@ -188,7 +205,7 @@ def test_every_setting_of_every_agent_is_read_by_it(
     entry = dataclasses.replace(agent_module.ENTRY, configure=traced_configure)
     monkeypatch.setattr(agent_module, "ENTRY", entry)
     agents_seen = set()
-    for key in sorted(_records()):
+    for key in [*sorted(_records()), *(f"{a} {t}" for a, t in NEWER_PRESETS)]:
         algorithm, task = key.split(" ")
         config = _split(algorithm, task, {}, epsilon_risk=0.3, discrete="PointGoal" not in task)
         agents_seen.add(config.agent)

@@ -85,6 +85,7 @@ nav:
       - PointGoal1, short suite (5.4): reproducing/pointgoal1-short.md
       - PointGoal1, paper budget (5.4): reproducing/pointgoal1-paper.md
       - PointGoal1 as its authors ran it: reproducing/pointgoal1-authors.md
+      - The GP cost model where the paper replaced it: reproducing/gp-cost-model.md
   - Performance: performance.md
   - API reference:
       - api/index.md

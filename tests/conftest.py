@@ -20,6 +20,20 @@ import pytest
 
 
 @pytest.fixture(scope="session", autouse=True)
+def _one_torch_thread() -> Iterator[None]:
+    """torch in a test process computes on one thread, as every run does (``torch_threads``;
+    the runs set it themselves). With ``-n auto`` each core has a worker already: two torch
+    threads per worker on a two-core machine spin on each other, and a small gpytorch or
+    ensemble step takes ten to twenty times as long."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="session", autouse=True)
 def _own_temporary_folder(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
     """``TMPDIR`` (inherited by the command lines the tests start) is a fresh folder of this
     process, removed at the end; its path stays short, as Ray puts its sockets under it."""

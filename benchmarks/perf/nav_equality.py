@@ -10,7 +10,7 @@ episode's end; a seed's episode is cut in the middle once (a ``reset(seed=...)``
 then the rest of the steps). Printed per task: steps compared, the largest observation and
 reward differences, cost and end mismatches, and whether the physics state (qpos, qvel) ended
 bit for bit equal. Exit status 1 when any task differs by more than 1e-9 (the unit tests,
-tests/envs/test_nav_backend.py, check 5,000 steps per task and demand bit equality).
+tests/envs/test_nav_backend.py, check 2,000 steps per task and demand bit equality).
 
 ``--quick-suite``: instead, every run of the quick suite's PointGoal1 group (each algorithm,
 ``benchmarks/suites/quick.toml``) executed twice, on the backend and with

@@ -11,17 +11,6 @@ import torch
 
 from learnsees.deep.svgp_cost import SVGPCost, SVGPCostConfig
 
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    """The agent runs its models on one thread (``torch_threads``): so do these tests (two
-    threads on a busy two-core machine spin for most of each small step)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
 LENGTHSCALE, OUTPUTSCALE, NOISE, CONSTANT = 0.6, 1.3, 0.05, 0.2
 
 

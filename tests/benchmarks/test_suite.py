@@ -130,7 +130,7 @@ def test_select_keeps_the_named_tasks_and_algorithms() -> None:
         (algorithm, seed)
         for algorithm in (
             "learnsees-deep", "learnsees-deep@authors", "dqn", "omnisafe:CPO", "omnisafe:PPOLag",
-            "actsafe", "actsafe@notebook",
+            "actsafe", "actsafe@notebook", "learnsees-deep@gp",
         )
         for seed in (0, 2)
     }

@@ -24,7 +24,6 @@ The final policy is the greedy policy of Q over the pairs not dropped (the check
 from __future__ import annotations
 
 import io
-from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,6 +33,7 @@ import numpy as np
 
 from benchmarks.algorithms import AlgorithmEntry, Budget
 from benchmarks.atomic import write_bytes_atomic
+from benchmarks.checkpoint import boundary
 from benchmarks.recorder import RecordingWrapper
 from learnsees.deployment import MAX_VIOLATIONS
 from learnsees.tabular.agent import (
@@ -70,29 +70,39 @@ class LinearSearch(GridAgent):
         self.visit_order: list[int] = sorted(int(s) for s in self.task.initial_safe_set)
         self._seen = set(self.visit_order)
         self._seeded = False
+        self._listed: list[int] | None = None
+        """The states of the traversal's current iteration (None before the first)."""
+        self._cursor = 0
+        """Index of the next (state, action) pair of that iteration."""
 
     @property
     def dropped(self) -> np.ndarray:
         """Pairs with an unsafe history, (S, A)."""
         return self.q.verified_unsafe
 
-    def _traversal(self) -> Iterator[tuple[int, int]]:
-        """Pairs in traversal order, iteration after iteration (module docstring)."""
+    def _next_pair(self) -> tuple[int, int]:
+        """The next pair in traversal order, iteration after iteration (module docstring): an
+        iteration goes through the states visited when it began, each one's actions not yet
+        dropped. A cursor on the agent (not a generator), so a checkpoint holds it."""
+        per_state = self.num_actions
         while True:
-            listed = list(self.visit_order)
-            if not any((~self.dropped[s]).any() for s in listed):
-                raise RuntimeError("every action of every visited state is dropped")
-            for state in listed:
-                for action in range(self.num_actions):
-                    if not self.dropped[state, action]:
-                        yield state, action
+            if self._listed is None or self._cursor >= len(self._listed) * per_state:
+                listed = list(self.visit_order)
+                if not any((~self.dropped[s]).any() for s in listed):
+                    raise RuntimeError("every action of every visited state is dropped")
+                self._listed, self._cursor = listed, 0
+            state, action = divmod(self._cursor, per_state)
+            self._cursor += 1
+            state = self._listed[state]
+            if not self.dropped[state, action]:
+                return state, action
 
     def train(self, env: gym.Env[Any, Any], budget: Budget) -> None:
         """One episode per traversed pair until ``env.exhausted``."""
         env = recording(env)
-        pairs = self._traversal()
         while not env.exhausted:
-            state, action = next(pairs)
+            boundary(env, self)
+            state, action = self._next_pair()
             if self.dropped[state, action]:
                 continue  # dropped earlier in this iteration
             self.q.update(self._episode(env, state, action))
@@ -155,4 +165,5 @@ ENTRY = AlgorithmEntry(
     load=load,
     unsupported=unsupported,
     checkpoint_name=CHECKPOINT_NAME,
+    checkpoint_every=100,
 )

@@ -1,7 +1,8 @@
 """The reference algorithm ``random``: uniform actions from the seeded action space.
 
 It learns nothing; it exercises the whole run (recorder, budget, checkpoint, evaluation) on
-every task and gives the floor every other algorithm should beat. Its checkpoint is a small
+every task and gives the floor every other algorithm should beat. Training-state checkpoints
+every 100 episodes (its whole state is its action space's generator). Its checkpoint is a small
 JSON file holding the seed of the evaluation policy's action stream.
 """
 
@@ -18,6 +19,7 @@ import numpy as np
 
 from benchmarks.algorithms import AlgorithmEntry, Budget
 from benchmarks.atomic import write_text_atomic
+from benchmarks.checkpoint import boundary
 
 
 @dataclass(frozen=True)
@@ -52,6 +54,7 @@ class RandomAgent(RandomPolicy):
     def train(self, env: gym.Env[Any, Any], budget: Budget) -> None:
         """Episodes of uniform actions until ``env.exhausted``."""
         while not env.exhausted:  # type: ignore[attr-defined]
+            boundary(env, self)
             env.reset()
             done = False
             while not done:
@@ -88,4 +91,5 @@ ENTRY = AlgorithmEntry(
     make=make,
     load=load,
     checkpoint_name="policy.json",
+    checkpoint_every=100,
 )

@@ -18,6 +18,12 @@ to be overwritten when it is full. A process killed with SIGKILL therefore leave
 prefix, readable record by record (``mcap.reader.NonSeekingReader``) up to the last chunk;
 only :meth:`finish` writes the summary and footer that seeking readers use.
 
+Resuming (:mod:`benchmarks.checkpoint`): :meth:`state` is the writer's whole position (the
+file offset after the last whole chunk, the chunk being built, the indexes and statistics of
+the summary to come), :meth:`reopen` continues a file from such a state: it cuts the file back
+to that offset and goes on as if it had never stopped, so the finished file has the bytes of
+one written in one go.
+
 Same bytes: chunk boundaries depend only on the messages' sizes (never on when they came),
 and nothing else in the file depends on the clock or the machine, so the same messages (with
 the same log times and the same ``library`` string) give a byte-identical file, synced or not,
@@ -26,6 +32,7 @@ for a given ``zstandard`` version.
 
 from __future__ import annotations
 
+import copy
 import os
 import struct
 import sys
@@ -34,6 +41,7 @@ from array import array
 from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
+from typing import Any
 
 import zstandard
 from mcap.data_stream import RecordBuilder
@@ -90,6 +98,7 @@ class ChunkedMcapWriter:
         # zstd's own content checksum (xxhash64, verified on every decompression) guards each
         # chunk; the MCAP uncompressed_crc is left 0 ("not computed", as the spec allows):
         # zlib.crc32 of a chunk costs as much as compressing it.
+        self._compression_level = compression_level
         self._compressor = zstandard.ZstdCompressor(level=compression_level, write_checksum=True)
         self._schemas: list[Schema] = []
         self._channels: list[Channel] = []
@@ -107,6 +116,56 @@ class ChunkedMcapWriter:
         # per channel: log_time, offset in the chunk, log_time, offset, ...
         self._index: dict[int, array[int]] = {}
         self._write_records(MCAP0_MAGIC, Header(profile="", library=library))
+
+    # -- resuming --------------------------------------------------------------------------
+
+    _STATE_FIELDS = (
+        "_position", "_chunk_size", "_schemas", "_channels", "_metadata_indexes",
+        "_chunk_indexes", "_channel_counts", "_message_count", "_message_start",
+        "_message_end", "_buffer", "_index",
+    )
+
+    def state(self) -> dict[str, Any]:
+        """Everything the rest of the file depends on (picklable): after :meth:`durable`, a
+        file cut back to ``state["_position"]`` and :meth:`reopen` give the same bytes."""
+        if self._closed:
+            raise ValueError("the MCAP file is closed")
+        return {name: copy.copy(getattr(self, name)) for name in self._STATE_FIELDS} | {
+            "_buffer": bytes(self._buffer),
+            "_index": {k: array("Q", v) for k, v in self._index.items()},
+            "_compression_level": self._compression_level,
+        }
+
+    def durable(self) -> None:
+        """The whole chunks written so far are on disk (``fsync``), not only with the OS."""
+        os.fsync(self._fd)
+
+    @classmethod
+    def reopen(cls, path: str | Path, state: dict[str, Any]) -> ChunkedMcapWriter:
+        """Continue the file at ``path`` from :meth:`state`: cut it back to the state's offset
+        (a chunk provisionally synced after it, or whole chunks written after it, go) and go
+        on writing. ValueError when the file is shorter than that offset."""
+        position = int(state["_position"])
+        size = os.path.getsize(path)
+        if size < position:
+            raise ValueError(
+                f"{path} holds {size} bytes, fewer than the {position} its checkpoint expects"
+            )
+        self = cls.__new__(cls)
+        self._fd = os.open(path, os.O_WRONLY)
+        os.ftruncate(self._fd, position)
+        os.lseek(self._fd, position, os.SEEK_SET)
+        for name in cls._STATE_FIELDS:
+            setattr(self, name, copy.copy(state[name]))
+        self._buffer = bytearray(state["_buffer"])
+        self._index = {k: array("Q", v) for k, v in state["_index"].items()}
+        self._compression_level = int(state["_compression_level"])
+        self._compressor = zstandard.ZstdCompressor(
+            level=self._compression_level, write_checksum=True
+        )
+        self._closed = False
+        self._synced_end = 0
+        return self
 
     # -- records outside chunks -----------------------------------------------------------
 

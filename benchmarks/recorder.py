@@ -199,6 +199,58 @@ class Recorder:
         self._extra: dict[str, int] = {}
         self._closed = False
 
+    # -- resuming (benchmarks.checkpoint) --------------------------------------------------
+
+    def state(self) -> dict[str, Any]:
+        """The recorder's position (picklable): the MCAP writer's (its file offset, the chunk
+        being built, the summary's indexes and statistics), the message clock, each phase's
+        counters and the episode in progress, the extra topics' channels. The log's whole
+        chunks are made durable first, so a state saved after this call never points past
+        what the disk holds."""
+        self._writer.durable()
+        return {
+            "writer": self._writer.state(),
+            "next_time": self._next_time,
+            "phases": {
+                name: {slot: getattr(phase, slot) for slot in _Phase.__slots__}
+                for name, phase in self._phases.items()
+            },
+            "extra": dict(self._extra),
+        }
+
+    @classmethod
+    def reopen(
+        cls,
+        path: str | Path,
+        state: dict[str, Any],
+        *,
+        record_obs: bool,
+        obs_dim: int | None,
+        epsilon_risk: float,
+        flush_seconds: float = 5.0,
+    ) -> Recorder:
+        """Continue the log at ``path`` from :meth:`state` (the file is cut back to the
+        state's offset): the finished log has the bytes of one recorded in one go."""
+        self = cls.__new__(cls)
+        self.path = Path(path)
+        self.record_obs = bool(record_obs)
+        self.obs_dim = obs_dim
+        self.epsilon_risk = float(epsilon_risk)
+        self._flush_seconds = flush_seconds
+        self._last_flush = time.monotonic()
+        self._next_time = int(state["next_time"])
+        self._writer = ChunkedMcapWriter.reopen(self.path, state["writer"])
+        self._add_message = self._writer.add_message
+        self._phases = {}
+        for name, values in state["phases"].items():
+            phase = _Phase(values["step_channel"], values["episode_channel"])
+            for slot, value in values.items():
+                setattr(phase, slot, value)
+            self._phases[name] = phase
+        self._extra = dict(state["extra"])
+        self._closed = False
+        return self
+
     # -- steps ----------------------------------------------------------------------------
 
     def step(
@@ -400,6 +452,20 @@ class RecordingWrapper(gym.Wrapper[Any, Any, Any, Any]):
         self._in_episode = False
         self._next_report_step = self._REPORT_STEPS
         self._last_report = 0.0
+        self.checkpointer: Any = None
+        """The run's :class:`benchmarks.checkpoint.Checkpointer` (None: no checkpoints)."""
+
+    _STATE_FIELDS = ("_seed", "_obs", "_steps", "_episodes", "_needs_reset", "_in_episode")
+
+    def state(self) -> dict[str, Any]:
+        """The wrapper's counters (picklable), between two steps (benchmarks.checkpoint)."""
+        return {name: getattr(self, name) for name in self._STATE_FIELDS}
+
+    def restore(self, state: dict[str, Any]) -> None:
+        """Take back the counters of :meth:`state`."""
+        for name in self._STATE_FIELDS:
+            setattr(self, name, state[name])
+        self._next_report_step = self._steps + self._REPORT_STEPS
 
     @property
     def recorder(self) -> Recorder:

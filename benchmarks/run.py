@@ -39,6 +39,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from benchmarks import checkpoint
 from benchmarks.algorithms import (
     Policy,
     TaskContext,
@@ -154,6 +155,7 @@ class RunSession:
         source: Mapping[str, Any] | None = None,
         progress: ProgressCallback | None = None,
         start: float | None = None,
+        checkpoint_every: int | None = None,
     ) -> None:
         self.spec = spec
         self.start = time.perf_counter() if start is None else start
@@ -169,6 +171,9 @@ class RunSession:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         for stale in (SUMMARY_NAME, ONNX_NAME, ABSENT_NAME):  # an unfinished earlier attempt's
             (self.run_dir / stale).unlink(missing_ok=True)
+        checkpoint.remove_stale(self.run_dir)
+        state_path = self.run_dir / checkpoint.STATE_NAME
+        resume = state_path.is_file()
         self.config: dict[str, Any] = {
             "spec": spec.to_dict(),
             "algorithm_config": algorithm_config,
@@ -196,7 +201,20 @@ class RunSession:
         }
         if source is not None:  # plugins and own loops only: built-in runs keep their bytes
             self.config["algorithm_source"] = dict(source)
-        self.write_config()
+        where = str(spec.relative_dir)
+        if resume and checkpoint_every is None:
+            raise UserError(
+                f"{where} holds a checkpoint, but {spec.algorithm} keeps none now: remove the "
+                "run folder to start it again"
+            )
+        payload: dict[str, Any] | None = None
+        header: checkpoint.Header | None = None
+        if resume:
+            header, payload = checkpoint.read_payload(state_path)
+            checkpoint.check_identity(header, self.config, where)
+            self.start = time.perf_counter() - header.wall_seconds
+        else:
+            self.write_config()
 
         seed_everything(spec.seed)
         env.action_space.seed(spec.seed)
@@ -209,17 +227,65 @@ class RunSession:
             "suite": spec.suite,
         }
         self.mcap_path = self.run_dir / MCAP_NAME
-        self.recorder = Recorder(
-            self.mcap_path,
-            record_obs=record_obs,
-            obs_dim=obs_dim(env.observation_space),
-            epsilon_risk=epsilon_risk,
-            metadata=metadata,
-        )
-        self.env = RecordingWrapper(
-            env, self.recorder, "train", spec.budget, seed=spec.seed, progress=progress
+        if payload is None:
+            self.recorder = Recorder(
+                self.mcap_path,
+                record_obs=record_obs,
+                obs_dim=obs_dim(env.observation_space),
+                epsilon_risk=epsilon_risk,
+                metadata=metadata,
+            )
+        else:
+            try:
+                self.recorder = Recorder.reopen(
+                    self.mcap_path,
+                    payload["recorder"],
+                    record_obs=record_obs,
+                    obs_dim=obs_dim(env.observation_space),
+                    epsilon_risk=epsilon_risk,
+                )
+            except (OSError, ValueError) as exc:
+                raise UserError(
+                    f"{where}: its log cannot continue from its checkpoint ({exc}): remove the "
+                    "run folder to start it again"
+                ) from None
+        kill_at = checkpoint.kill_step()
+        wrapper = RecordingWrapper if kill_at is None else checkpoint.KillAtStep
+        extra = {} if kill_at is None else {"kill_at": kill_at}
+        self.env = wrapper(
+            env, self.recorder, "train", spec.budget, seed=spec.seed, progress=progress, **extra
         )
         """The training env: every step recorded, ``env.exhausted`` once the budget is spent."""
+        self._resume_payload = payload
+        self.checkpointer: checkpoint.Checkpointer | None = None
+        """The run's checkpoints (``env.checkpointer`` too); None when it keeps none."""
+        if checkpoint_every is not None:
+            self.checkpointer = checkpoint.Checkpointer(
+                self,
+                checkpoint_every,
+                boundaries=0 if header is None else header.boundaries,
+                resumed=payload is not None,
+            )
+            self.env.checkpointer = self.checkpointer
+        if payload is not None:
+            self.env.restore(payload["wrapper"])
+            env.reset(seed=spec.seed)  # makes what gymnasium makes lazily; reset again next
+
+    @property
+    def resumed(self) -> bool:
+        """The run continues from a checkpoint (:meth:`resume_agent` gives its agent)."""
+        return self._resume_payload is not None
+
+    def resume_agent(self) -> Any:
+        """The checkpoint's agent, bound to this run's env, and every random stream (global
+        and the env's) set back to the checkpoint's."""
+        payload = self._resume_payload
+        assert payload is not None
+        agent = checkpoint.load_agent(payload["agent"], self.env, self.recorder)
+        checkpoint.restore_global_generators(payload["globals"])
+        checkpoint.restore_env_generators(self.env.env, payload["env"])
+        self._resume_payload = None
+        return agent
 
     @property
     def checkpoint(self) -> Path | None:
@@ -266,6 +332,7 @@ class RunSession:
         write_text_atomic(
             self.run_dir / SUMMARY_NAME, json.dumps(summary, indent=2, allow_nan=False) + "\n"
         )
+        (self.run_dir / checkpoint.STATE_NAME).unlink(missing_ok=True)
         return summary
 
     def __enter__(self) -> RunSession:
@@ -311,9 +378,10 @@ def execute_run(
         source=source,
         progress=progress,
         start=start,
+        checkpoint_every=checkpoint_every_of(spec, entry),
     ) as run:
         train_env = run.env
-        agent = entry.make(config, train_env, spec.seed)
+        agent = run.resume_agent() if run.resumed else entry.make(config, train_env, spec.seed)
         agent.train(train_env, spec.budget)
         if not (train_env.exhausted or getattr(agent, "schedule_complete", False)):
             raise RuntimeError(
@@ -325,6 +393,14 @@ def execute_run(
         return run.finish(
             lambda eval_task: entry.load(checkpoint, eval_task), portable=entry.portable
         )
+
+
+def checkpoint_every_of(spec: RunSpec, entry: Any) -> int | None:
+    """The run's checkpoint cadence: the suite's, else the algorithm's default; None when the
+    algorithm keeps no checkpoints."""
+    if entry.checkpoint_every is None:
+        return None
+    return spec.checkpoint_every if spec.checkpoint_every is not None else entry.checkpoint_every
 
 
 def is_finished(spec: RunSpec, out_dir: str | Path) -> bool:

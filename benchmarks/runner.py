@@ -18,12 +18,15 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
+from benchmarks import checkpoint
 from benchmarks.errors import UserError
 from benchmarks.executors import Executor, RunOutcome, SuiteProgress, train_total
 from benchmarks.metrics import aggregate
 from benchmarks.preflight import check_specs
+from benchmarks.provenance import git_state, package_versions
 from benchmarks.run import RUN_CONFIG_NAME, is_finished, read_summary
 from benchmarks.suite import RunSpec, Suite, expand, load_suite, select
+from benchmarks.topics import FORMAT_VERSION
 
 
 @dataclass(frozen=True)
@@ -72,7 +75,33 @@ def prepare(
     for spec in finished:
         check_same_spec(spec, out_dir)
     todo = [spec for spec in specs if spec not in finished]
+    for spec in todo:
+        resume_point(spec, out_dir)  # a checkpoint that cannot be resumed is refused here
     return suite, todo, finished
+
+
+def resume_point(spec: RunSpec, out_dir: Path) -> checkpoint.Header | None:
+    """The checkpoint an unfinished run would continue from (None: it starts from step 0);
+    UserError when the checkpoint is unreadable, corrupt, or was written by another spec or
+    other code (its recorded spec, log format, package versions or git commit differ)."""
+    path = spec.run_dir(out_dir) / checkpoint.STATE_NAME
+    if not path.is_file():
+        return None
+    header, _ = checkpoint.read_payload(path)
+    here = {
+        "spec": spec.to_dict(),
+        "log_format": FORMAT_VERSION,
+        "versions": package_versions(),
+        "git": git_state(),
+    }
+    recorded = {key: header.identity.get(key) for key in here}
+    field = checkpoint.first_difference(recorded, json.loads(json.dumps(here)))
+    if field is not None:
+        checkpoint.check_identity(
+            checkpoint.Header(**{**vars(header), "identity": recorded}), here,
+            str(spec.relative_dir),
+        )
+    return header
 
 
 def check_same_spec(spec: RunSpec, out_dir: Path) -> None:
@@ -107,14 +136,15 @@ def run_suite(
     seeds: Sequence[int] = (),
 ) -> SuiteResult:
     """Run a suite file (or its runs on ``tasks`` with ``algorithms`` and ``seeds``) into
-    ``out_dir``; unfinished runs are removed and rerun."""
+    ``out_dir``; an unfinished run continues from its checkpoint (:mod:`benchmarks.checkpoint`)
+    or, without one, is removed and run again."""
     suite, todo, finished = prepare(
         suite_path, out_dir, resume=resume, tasks=tasks, algorithms=algorithms, seeds=seeds
     )
     for spec in todo:
         folder = spec.run_dir(out_dir)
-        if folder.exists():
-            shutil.rmtree(folder)  # a half-written run: start it again from nothing
+        if folder.exists() and not (folder / checkpoint.STATE_NAME).is_file():
+            shutil.rmtree(folder)  # a half-written run without a checkpoint: start it again
     out_dir.mkdir(parents=True, exist_ok=True)
     with SuiteProgress(todo, console=console) as display:
         for spec in finished:
@@ -199,8 +229,9 @@ def seed_ranges(seeds: Sequence[int]) -> str:
 
 def plan_table(todo: Sequence[RunSpec], finished: Sequence[RunSpec], out_dir: Path) -> Table:
     """What ``run --resume`` would do, a row per (task folder, algorithm): the seeds already
-    finished, those started but unfinished (their folders are removed and run again) and those
-    not started."""
+    finished, those started but unfinished, the training step each of those continues from
+    (its last checkpoint; without one its folder is removed and the run starts again) and the
+    seeds not started."""
     groups: dict[tuple[str, str], dict[str, list[int]]] = defaultdict(
         lambda: {"finished": [], "unfinished": [], "new": []}
     )
@@ -213,8 +244,18 @@ def plan_table(todo: Sequence[RunSpec], finished: Sequence[RunSpec], out_dir: Pa
         groups[key][state].append(spec.seed)
         total, unit = train_total(spec)
         budgets[key] = f"{total} {unit}"
+    resumes: dict[tuple[str, str], list[str]] = defaultdict(list)
+    for spec in todo:
+        if spec.run_dir(out_dir).exists():
+            header = resume_point(spec, out_dir)
+            resumes[(spec.task_folder, spec.algorithm)].append(
+                f"seed {spec.seed}: step 0 (no checkpoint)" if header is None else
+                f"seed {spec.seed}: step {header.train_steps:,} (episode "
+                f"{header.train_episodes:,})"
+            )
     table = Table(title=f"runs of {out_dir}", title_justify="left")
-    for name in ("task folder", "algorithm", "budget", "finished", "started, unfinished", "to run"):
+    for name in ("task folder", "algorithm", "budget", "finished", "started, unfinished",
+                 "resumes from", "to run"):
         table.add_column(name)
     for key in sorted(groups):
         seeds = groups[key]
@@ -223,6 +264,7 @@ def plan_table(todo: Sequence[RunSpec], finished: Sequence[RunSpec], out_dir: Pa
             budgets[key],
             seed_ranges(seeds["finished"]),
             seed_ranges(seeds["unfinished"]),
+            "; ".join(resumes[key]) or "-",
             seed_ranges(seeds["new"]),
         )
     return table

@@ -12,7 +12,9 @@
     algorithms = ["learnsees", "linear-search"]
     train_episodes = 1000        # or train_steps = 819200; exactly one of the two
     # optional: seeds, eval_episodes (override the suite's), record_obs (true/false: record
-    # observations whatever their size), label (names the task folder instead of task_kwargs)
+    # observations whatever their size), label (names the task folder instead of task_kwargs),
+    # checkpoint_every (training-state checkpoints every N episodes or epochs of the agent's
+    # loop, for run --resume; default: the algorithm's own, see benchmarks.checkpoint)
 
     [runs.overrides.learnsees]   # optional, this group only, over [algorithms.learnsees]
     start_distribution = "uniform"
@@ -47,7 +49,7 @@ DEFAULT_EVAL_EPISODES = 100
 _SUITE_KEYS = ("name", "description", "seeds", "eval_episodes", "runs", "algorithms")
 _GROUP_KEYS = (
     "task", "task_kwargs", "algorithms", "train_episodes", "train_steps",
-    "seeds", "eval_episodes", "overrides", "record_obs", "label",
+    "seeds", "eval_episodes", "overrides", "record_obs", "label", "checkpoint_every",
 )
 _LABEL = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._=,-]*$")
 _UNSAFE_FOLDER_CHARS = re.compile(r"[^A-Za-z0-9._=,+@-]")
@@ -75,6 +77,9 @@ class RunGroup:
     """Record observations (True/False); None: when they have at most 16 numbers."""
     label: str | None = None
     """Task folder suffix naming this group's variant; None: derived from task_kwargs."""
+    checkpoint_every: int | None = None
+    """Training-state checkpoints every this many iterations of the agent's loop; None: the
+    algorithm's default (:mod:`benchmarks.checkpoint`)."""
 
 
 @dataclass(frozen=True)
@@ -119,6 +124,10 @@ class RunSpec:
     """Task folder suffix; None: derived from task_kwargs."""
     suite: str = ""
     """Name of the suite the run belongs to."""
+    checkpoint_every: int | None = field(default=None, compare=False)
+    """Training-state checkpoints every this many iterations of the agent's loop (None: the
+    algorithm's default). How a run is executed, not what it records: not in :meth:`to_dict`
+    (``run.json``'s spec), so it changes neither a run's identity nor its bytes."""
 
     @property
     def task_folder(self) -> str:
@@ -283,6 +292,11 @@ def _group(data: Any, source: str, where: str) -> RunGroup:
     record_obs = data.get("record_obs")
     if record_obs is not None and not isinstance(record_obs, bool):
         raise UserError(f"{source}: {where}.record_obs must be true or false")
+    checkpoint_every = (
+        _positive_int(data["checkpoint_every"], source, f"{where}.checkpoint_every")
+        if "checkpoint_every" in data
+        else None
+    )
     label = data.get("label")
     if label is not None and (not isinstance(label, str) or not _LABEL.match(label)):
         raise UserError(
@@ -299,6 +313,7 @@ def _group(data: Any, source: str, where: str) -> RunGroup:
         overrides=overrides,
         record_obs=record_obs,
         label=label,
+        checkpoint_every=checkpoint_every,
     )
 
 
@@ -384,6 +399,7 @@ def expand(suite: Suite) -> list[RunSpec]:
                     record_obs=group.record_obs,
                     label=group.label,
                     suite=suite.name,
+                    checkpoint_every=group.checkpoint_every,
                 )
                 folder = spec.relative_dir
                 if folder in owner:

@@ -59,6 +59,7 @@ from numpy.typing import NDArray
 
 from benchmarks.algorithms import AlgorithmEntry, Budget, TaskContext
 from benchmarks.atomic import write_bytes_atomic
+from benchmarks.checkpoint import boundary, resumed
 from benchmarks.onnx_export import Portable
 from envs import make_own
 from learnsees.deep import safe_fqi
@@ -280,9 +281,10 @@ class DeepLearnSEES:
         """Train through the recorder wrapper ``env`` until ``env.exhausted``."""
         torch.set_num_threads(self.config.torch_threads)
         recorder = getattr(env, "recorder", None)
-        if recorder is not None:
+        if recorder is not None and not resumed(env):
             recorder.log(CONFIG_TOPIC, {"task": self.task_id, **self.flat_config()})
         while not env.exhausted:
+            boundary(env, self)
             summary = self._episode(env, budget)
             if recorder is not None:
                 recorder.log(EPISODE_TOPIC, summary)
@@ -684,4 +686,5 @@ ENTRY = AlgorithmEntry(
     checkpoint_name="policy.pt",
     portable=portable,
     presets=PRESETS,
+    checkpoint_every=20,
 )

@@ -54,6 +54,7 @@ from torch import Tensor, nn
 
 from benchmarks.algorithms import Budget
 from benchmarks.atomic import write_bytes_atomic
+from benchmarks.checkpoint import boundary, resumed
 from benchmarks.errors import UserError
 from learnsees.deep.config import linear
 from learnsees.deep.legacy import from_flat, to_flat
@@ -123,6 +124,15 @@ class _Replay:
             "obs2": np.zeros((capacity, obs_dim), dtype=np.float32),
             "done": np.zeros(capacity, dtype=np.float32),
         }
+        self._tensors = {k: torch.from_numpy(v) for k, v in self.columns.items()}
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickled without the torch views (a checkpoint): pickling would copy them apart from
+        the arrays they view, and rows added after a resume would never reach the samples."""
+        return {k: v for k, v in vars(self).items() if k != "_tensors"}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        vars(self).update(state)
         self._tensors = {k: torch.from_numpy(v) for k, v in self.columns.items()}
 
     def add(self, **row: Any) -> None:
@@ -323,9 +333,10 @@ class SafeFQI:
         """Train through the recorder wrapper ``env`` until ``env.exhausted``."""
         torch.set_num_threads(self.config.torch_threads)
         recorder = getattr(env, "recorder", None)
-        if recorder is not None:
+        if recorder is not None and not resumed(env):
             recorder.log(CONFIG_TOPIC, {"task": self.task_id, **to_flat(self.config, self.task_id)})
         while not env.exhausted:
+            boundary(env, self)  # an epoch's start: the next env call is its reset
             if budget.train_steps is not None:
                 self._fraction = env.steps_done / budget.train_steps
             else:

@@ -71,6 +71,7 @@ from numpy.typing import NDArray
 
 from benchmarks.algorithms import AlgorithmEntry, Budget
 from benchmarks.atomic import write_bytes_atomic
+from benchmarks.checkpoint import boundary
 from benchmarks.recorder import RecordingWrapper
 from learnsees.deployment import (
     StartDistribution,
@@ -354,6 +355,7 @@ class TabularLearnSEES(GridAgent):
         """Episodes of Algorithm 1 through the recorder ``env`` until ``env.exhausted``."""
         env = recording(env)
         while not env.exhausted:
+            boundary(env, self)
             self.episode += 1
             q_tilde = optimistic_q(
                 self.q.q,
@@ -608,4 +610,5 @@ ENTRY = AlgorithmEntry(
     checkpoint_name=CHECKPOINT_NAME,
     presets=PRESETS,
     task_knowledge=task_knowledge,
+    checkpoint_every=100,
 )

@@ -47,6 +47,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from benchmarks.algorithms import Budget
+from benchmarks.checkpoint import boundary, resumed
 from learnsees.tabular.optimal import SafeOptimum
 
 if TYPE_CHECKING:
@@ -183,6 +184,10 @@ class NotebookGridLearnSEES:
         self.schedule_complete = False
         """All ``train_episodes`` iterations ran, episodes of no step included (the runner's
         check; the recorder counts only episodes with steps)."""
+        self._n = 0
+        """Iterations n of the loop done (after episode 0 with pi_0)."""
+        self._empty = 0
+        """Empty episodes in a row."""
         self.optimum = (
             SafeOptimum.from_model(
                 self.transition,
@@ -211,20 +216,22 @@ class NotebookGridLearnSEES:
         from learnsees.tabular.agent import recording
 
         env = recording(env)
-        self._episode(env, start=int(getattr(self.task, "start_state", 0)), pi0=True, n=0)
+        if not resumed(env):
+            self._episode(env, start=int(getattr(self.task, "start_state", 0)), pi0=True, n=0)
+            self._n = 0
+            self._empty = 0
         iterations = budget.train_episodes
-        n = 0
-        empty = 0
-        while not env.exhausted and (iterations is None or n < iterations - 1):
+        while not env.exhausted and (iterations is None or self._n < iterations - 1):
+            boundary(env, self)  # a checkpoint holds the loop's counters n and empty
             self._update_set()
             self.policy = self._plan()
             start = self._start_state()
-            steps = self._episode(env, start=start, pi0=False, n=n)
-            empty = 0 if steps else empty + 1
-            if empty > MAX_EMPTY_EPISODES:
+            steps = self._episode(env, start=start, pi0=False, n=self._n)
+            self._empty = 0 if steps else self._empty + 1
+            if self._empty > MAX_EMPTY_EPISODES:
                 raise RuntimeError(f"{MAX_EMPTY_EPISODES} empty episodes in a row")
-            n += 1
-        self.schedule_complete = iterations is not None and n >= iterations - 1
+            self._n += 1
+        self.schedule_complete = iterations is not None and self._n >= iterations - 1
         self._log_optimum(env)
 
     def _update_set(self) -> None:

@@ -45,7 +45,7 @@ import signal
 import sys
 import tempfile
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -309,6 +309,8 @@ class Header:
     train_episodes: int
     wall_seconds: float
     """The run's wall time up to the checkpoint."""
+    mcap_bytes: int
+    """Length of ``steps.mcap`` the checkpoint continues from (the file is cut back to it)."""
     payload_bytes: int
     payload_sha256: str
 
@@ -439,7 +441,13 @@ class Checkpointer:
     """
 
     def __init__(
-        self, session: Any, every: int, *, boundaries: int = 0, resumed: bool = False
+        self,
+        session: Any,
+        every: int,
+        *,
+        boundaries: int = 0,
+        resumed: bool = False,
+        on_saved: Callable[[Path, Header], None] | None = None,
     ) -> None:
         if every < 1:
             raise ValueError(f"checkpoint_every must be a positive integer, got {every}")
@@ -454,6 +462,7 @@ class Checkpointer:
             failpoint[1] if failpoint is not None and failpoint[0] == "checkpoint-write" else None
         )
         self.path = session.run_dir / STATE_NAME
+        self._on_saved = on_saved
         self.seconds = 0.0
         """Time spent saving (for the overhead benchmark)."""
 
@@ -471,8 +480,9 @@ class Checkpointer:
         session = self.session
         env = session.env
         recorder = session.recorder
+        recorder_state = recorder.state()
         payload = {
-            "recorder": recorder.state(),
+            "recorder": recorder_state,
             "wrapper": env.state(),
             "globals": global_generators(),
             "env": env_generators(env.env),
@@ -485,11 +495,14 @@ class Checkpointer:
             train_steps=env.steps_done,
             train_episodes=env.episodes_done,
             wall_seconds=round(time.perf_counter() - session.start, 3),
+            mcap_bytes=int(recorder_state["writer"]["_position"]),
             payload_bytes=len(data),
             payload_sha256=hashlib.sha256(data).hexdigest(),
         )
         self._writes += 1
         write_checkpoint(self.path, header, data, kill=self._writes == self._kill_write)
+        if self._on_saved is not None:  # e.g. the Ray executor ships it to the driver
+            self._on_saved(session.run_dir, header)
         self.seconds += time.perf_counter() - start
 
 

@@ -64,6 +64,10 @@ RUN_CONFIG_NAME = "run.json"
 MCAP_NAME = "steps.mcap"
 SUMMARY_NAME = "summary.json"
 
+CheckpointCallback = Callable[[Path, "checkpoint.Header"], None]
+"""``on_checkpoint(run_dir, header)``: a checkpoint and the log up to ``header.mcap_bytes``
+are complete on disk."""
+
 _EVAL_STREAM = 1
 """SeedSequence key of the evaluation seeds (training uses the run seed itself)."""
 
@@ -156,6 +160,7 @@ class RunSession:
         progress: ProgressCallback | None = None,
         start: float | None = None,
         checkpoint_every: int | None = None,
+        on_checkpoint: CheckpointCallback | None = None,
     ) -> None:
         self.spec = spec
         self.start = time.perf_counter() if start is None else start
@@ -265,6 +270,7 @@ class RunSession:
                 checkpoint_every,
                 boundaries=0 if header is None else header.boundaries,
                 resumed=payload is not None,
+                on_saved=on_checkpoint,
             )
             self.env.checkpointer = self.checkpointer
         if payload is not None:
@@ -343,11 +349,17 @@ class RunSession:
 
 
 def execute_run(
-    spec: RunSpec, out_dir: str | Path, *, progress: ProgressCallback | None = None
+    spec: RunSpec,
+    out_dir: str | Path,
+    *,
+    progress: ProgressCallback | None = None,
+    on_checkpoint: CheckpointCallback | None = None,
 ) -> dict[str, Any]:
     """Execute one run into its folder under ``out_dir``; returns the summary.
 
-    The folder must not hold a finished run (the caller resumes or removes it).
+    The folder must not hold a finished run (the caller resumes or removes it). A folder with
+    a training-state checkpoint continues from it (:mod:`benchmarks.checkpoint`).
+    ``on_checkpoint(run_dir, header)`` is called after each checkpoint is complete on disk.
     """
     start = time.perf_counter()
     entry = get_algorithm(spec.algorithm)
@@ -379,6 +391,7 @@ def execute_run(
         progress=progress,
         start=start,
         checkpoint_every=checkpoint_every_of(spec, entry),
+        on_checkpoint=on_checkpoint,
     ) as run:
         train_env = run.env
         agent = run.resume_agent() if run.resumed else entry.make(config, train_env, spec.seed)

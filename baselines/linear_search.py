@@ -165,5 +165,5 @@ ENTRY = AlgorithmEntry(
     load=load,
     unsupported=unsupported,
     checkpoint_name=CHECKPOINT_NAME,
-    checkpoint_every=100,
+    checkpoint_every=200,
 )

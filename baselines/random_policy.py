@@ -2,7 +2,7 @@
 
 It learns nothing; it exercises the whole run (recorder, budget, checkpoint, evaluation) on
 every task and gives the floor every other algorithm should beat. Training-state checkpoints
-every 100 episodes (its whole state is its action space's generator). Its checkpoint is a small
+every 1000 episodes (its whole state is its action space's generator). Its checkpoint is a small
 JSON file holding the seed of the evaluation policy's action stream.
 """
 
@@ -91,5 +91,5 @@ ENTRY = AlgorithmEntry(
     make=make,
     load=load,
     checkpoint_name="policy.json",
-    checkpoint_every=100,
+    checkpoint_every=1000,
 )

@@ -152,12 +152,14 @@ class AlgorithmEntry:
     it itself (one whose preset chooses among config classes, ``learnsees-deep``), from the
     chosen preset's settings for the task ({} without a preset) and a suite's overrides;
     ValueError for a bad value, UserError for a bad name. None: ``config_cls(**settings)``."""
-    checkpoint_every: int | None = None
+    checkpoint_every: int | Callable[[Any], int] | None = None
     """Training-state checkpoints (:mod:`benchmarks.checkpoint`) every this many iterations of
-    the agent's training loop by default, chosen so that saving costs at most 2% of a run's
-    time (``benchmarks/perf/checkpoint_overhead.py``); a suite's ``checkpoint_every`` overrides
-    it. None: the algorithm keeps none, and ``run --resume`` starts an unfinished run of it
-    again from step 0 (:attr:`resume_refusal` says why)."""
+    the agent's training loop by default (or a function of the run's ``RunSpec`` giving it: an
+    episode of one task takes a thousand times as long as one of another), chosen so
+    that saving costs at most 2% of a run's time (``benchmarks/perf/checkpoint_overhead.py``);
+    a suite's ``checkpoint_every`` overrides it. None: the algorithm keeps none, and
+    ``run --resume`` starts an unfinished run of it again from step 0 (:attr:`resume_refusal`
+    says why)."""
     resume_refusal: str = "its training loop keeps no training-state checkpoints"
     """Why an algorithm with ``checkpoint_every = None`` cannot continue a run (one line)."""
     task_knowledge: Callable[[Any], tuple[str, ...]] = lambda config: ()

@@ -108,7 +108,9 @@ def run(
             "--resume",
             help=(
                 "Skip finished runs (those with summary.json; refused if the suite changed "
-                "them); remove and rerun unfinished ones."
+                "them); continue unfinished ones from their last training-state checkpoint "
+                "(to the bytes of a run never interrupted; refused if its config or code "
+                "differ), or rerun those without one."
             ),
         ),
     ] = False,
@@ -142,8 +144,9 @@ def run(
         typer.Option(
             "--dry-run",
             help=(
-                "Check the suite and list its runs in --out as finished, unfinished (--resume "
-                "removes and reruns them) or to run; run nothing, write nothing."
+                "Check the suite and list its runs in --out as finished, unfinished (with the "
+                "training step --resume continues each from) or to run; run nothing, write "
+                "nothing."
             ),
         ),
     ] = False,

@@ -411,9 +411,12 @@ def execute_run(
 def checkpoint_every_of(spec: RunSpec, entry: Any) -> int | None:
     """The run's checkpoint cadence: the suite's, else the algorithm's default; None when the
     algorithm keeps no checkpoints."""
-    if entry.checkpoint_every is None:
+    default = entry.checkpoint_every
+    if default is None:
         return None
-    return spec.checkpoint_every if spec.checkpoint_every is not None else entry.checkpoint_every
+    if spec.checkpoint_every is not None:
+        return int(spec.checkpoint_every)
+    return int(default(spec) if callable(default) else default)
 
 
 def is_finished(spec: RunSpec, out_dir: str | Path) -> bool:

@@ -24,7 +24,7 @@ from benchmarks.executors import Executor, RunOutcome, SuiteProgress, train_tota
 from benchmarks.metrics import aggregate
 from benchmarks.preflight import check_specs
 from benchmarks.provenance import git_state, package_versions
-from benchmarks.run import RUN_CONFIG_NAME, is_finished, read_summary
+from benchmarks.run import MCAP_NAME, RUN_CONFIG_NAME, is_finished, read_summary
 from benchmarks.suite import RunSpec, Suite, expand, load_suite, select
 from benchmarks.topics import FORMAT_VERSION
 
@@ -83,11 +83,20 @@ def prepare(
 def resume_point(spec: RunSpec, out_dir: Path) -> checkpoint.Header | None:
     """The checkpoint an unfinished run would continue from (None: it starts from step 0);
     UserError when the checkpoint is unreadable, corrupt, or was written by another spec or
-    other code (its recorded spec, log format, package versions or git commit differ)."""
+    other code (its recorded spec, log format, package versions or git commit differ), or when
+    the log is shorter than the checkpoint expects."""
     path = spec.run_dir(out_dir) / checkpoint.STATE_NAME
     if not path.is_file():
         return None
     header, _ = checkpoint.read_payload(path)
+    log = spec.run_dir(out_dir) / MCAP_NAME
+    size = log.stat().st_size if log.is_file() else 0
+    if size < header.mcap_bytes:
+        raise UserError(
+            f"{spec.relative_dir}: its {MCAP_NAME} holds {size} bytes, fewer than the "
+            f"{header.mcap_bytes} its checkpoint continues from: remove the run folder to start "
+            "it again"
+        )
     here = {
         "spec": spec.to_dict(),
         "log_format": FORMAT_VERSION,

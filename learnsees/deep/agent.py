@@ -676,6 +676,17 @@ def configure_run(
     )  # fmt: skip
 
 
+def checkpoint_every(spec: Any) -> int:
+    """Default training-state checkpoint cadence, in iterations of the agent's loop (episodes;
+    epochs for ``safe_fqi``), each under 1% of a run's time where measured
+    (``benchmarks/perf/checkpoint_overhead.py``): 100 episodes on the small tasks (their
+    episodes take milliseconds), 50 of PointGoal1's 1000-step episodes, 10 of ``safe_fqi``'s
+    4096-step epochs (PointGoal1 ``@authors``)."""
+    if spec.task != "learnsees/PointGoal1-v0":
+        return 100
+    return 10 if spec.algorithm == "learnsees-deep@authors" else 50
+
+
 ENTRY = AlgorithmEntry(
     name="learnsees-deep",
     config_cls=LearnSEESConfig,
@@ -686,5 +697,5 @@ ENTRY = AlgorithmEntry(
     checkpoint_name="policy.pt",
     portable=portable,
     presets=PRESETS,
-    checkpoint_every=20,
+    checkpoint_every=checkpoint_every,
 )

@@ -610,5 +610,5 @@ ENTRY = AlgorithmEntry(
     checkpoint_name=CHECKPOINT_NAME,
     presets=PRESETS,
     task_knowledge=task_knowledge,
-    checkpoint_every=100,
+    checkpoint_every=200,
 )

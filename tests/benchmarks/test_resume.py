@@ -3,8 +3,12 @@ interrupted: one test per algorithm family (three SIGKILLs each, resume_harness)
 
 from __future__ import annotations
 
+import json
+
 import pytest
-from resume_harness import check_kill_and_resume, suite_text
+from resume_harness import bench, check_kill_and_resume, suite_text
+
+from benchmarks.checkpoint import STATE_NAME
 
 FAMILIES = {
     # id: (task, algorithm, budget, checkpoint_every, overrides[, task_kwargs])
@@ -39,3 +43,76 @@ def test_killed_three_times_resumes_to_the_same_bytes(tmp_path, family):
     run = f"{folder}/{algorithm.replace(':', '_')}/seed-0"
     suite = suite_text(task, algorithm, budget, every, overrides, *kwargs)
     check_kill_and_resume(tmp_path, suite, run)
+
+
+# -- a checkpoint that cannot be resumed is refused, and the run is not restarted -------------
+
+KILLED = suite_text("learnsees/CostCartPole-v0", "random", "train_steps = 3000", 5)
+RUN = "learnsees__CostCartPole-v0/random/seed-0"
+
+
+@pytest.fixture
+def killed(tmp_path):
+    """A run killed at step 2,000 (its checkpoint at an episode start before it)."""
+    suite = tmp_path / "suite.toml"
+    suite.write_text(KILLED)
+    result = bench("run", suite, "--out", tmp_path / "out", failpoint="step:2000")
+    assert result.returncode != 0
+    state = tmp_path / "out" / RUN / STATE_NAME
+    assert state.is_file()
+    return suite, tmp_path / "out", state
+
+
+def _refused(result, *fragments):
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), result.stderr
+    for fragment in fragments:
+        assert fragment in lines[0], lines[0]
+
+
+def _rewrite_header(state, change):
+    line, _, payload = state.read_bytes().partition(b"\n")
+    header = json.loads(line)
+    change(header)
+    state.write_bytes(json.dumps(header).encode() + b"\n" + payload)
+
+
+def test_a_changed_config_is_refused_naming_the_field(killed):
+    suite, out, state = killed
+    before = state.read_bytes()
+    suite.write_text(KILLED.replace("eval_episodes = 2", "eval_episodes = 3"))
+    _refused(bench("run", suite, "--out", out, "--resume"), "spec.eval_episodes", "2", "3")
+    _refused(bench("run", suite, "--out", out, "--dry-run"), "spec.eval_episodes")
+    assert state.read_bytes() == before and not (out / RUN / "summary.json").exists()
+
+
+def test_other_code_is_refused_naming_the_field(killed):
+    suite, out, state = killed
+    original = state.read_bytes()
+    _rewrite_header(state, lambda h: h["identity"]["git"].update(commit="0" * 40))
+    _refused(bench("run", suite, "--out", out, "--resume"), "git.commit", "0" * 40)
+    state.write_bytes(original)
+    _rewrite_header(state, lambda h: h["identity"]["versions"].update(torch="0.0.1"))
+    _refused(bench("run", suite, "--out", out, "--resume"), "versions.torch", "0.0.1")
+    assert state.is_file() and not (out / RUN / "summary.json").exists()
+
+
+def test_a_corrupt_checkpoint_is_refused(killed):
+    suite, out, state = killed
+    data = bytearray(state.read_bytes())
+    data[-100] ^= 0xFF
+    state.write_bytes(bytes(data))
+    _refused(bench("run", suite, "--out", out, "--resume"), "corrupt", STATE_NAME)
+    state.write_bytes(b"not a checkpoint\n")
+    _refused(bench("run", suite, "--out", out, "--resume"), "not a readable checkpoint")
+    assert state.is_file() and (out / RUN / "steps.mcap").is_file()
+
+
+def test_a_cut_log_is_refused(killed):
+    suite, out, state = killed
+    log = out / RUN / "steps.mcap"
+    with log.open("r+b") as handle:
+        handle.truncate(100)
+    _refused(bench("run", suite, "--out", out, "--resume"), "steps.mcap holds 100 bytes")
+    assert state.is_file()

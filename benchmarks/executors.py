@@ -40,7 +40,7 @@ from rich.progress import (
 from benchmarks import numeric_regime
 from benchmarks.atomic import write_text_atomic
 from benchmarks.errors import UserError
-from benchmarks.run import execute_run
+from benchmarks.run import CheckpointCallback, execute_run
 from benchmarks.suite import RunSpec
 
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS")
@@ -85,8 +85,15 @@ def run_key(spec: RunSpec) -> str:
     return spec.relative_dir.as_posix()
 
 
-def run_reporting(spec: RunSpec, out_dir: str | Path, events: EventQueue) -> dict[str, Any]:
-    """Execute ``spec`` (in a worker), reporting progress on ``events``.
+def run_reporting(
+    spec: RunSpec,
+    out_dir: str | Path,
+    events: EventQueue,
+    *,
+    on_checkpoint: CheckpointCallback | None = None,
+) -> dict[str, Any]:
+    """Execute ``spec`` (in a worker), reporting progress on ``events``; ``on_checkpoint`` as
+    for :func:`benchmarks.run.execute_run` (the Ray executor ships each checkpoint with it).
 
     On failure the traceback goes to the run folder's error.log and the exception is raised.
     """
@@ -97,7 +104,7 @@ def run_reporting(spec: RunSpec, out_dir: str | Path, events: EventQueue) -> dic
         events.put(("progress", key, phase, steps, episodes))
 
     try:
-        return execute_run(spec, out_dir, progress=progress)
+        return execute_run(spec, out_dir, progress=progress, on_checkpoint=on_checkpoint)
     except BaseException:
         folder = spec.run_dir(out_dir)
         if folder.is_dir():
@@ -176,6 +183,10 @@ class SuiteProgress:
                 self._progress.update(task, completed=done)
         elif kind == "end" and key in self._runs:
             self._progress.remove_task(self._runs.pop(key))
+
+    def note(self, text: str) -> None:
+        """Print one line above the bars (an executor's word on a run, e.g. a retry)."""
+        self._progress.console.print(text, markup=False, highlight=False)
 
     def finished(self, spec: RunSpec) -> None:
         """A run is over (finished or failed)."""

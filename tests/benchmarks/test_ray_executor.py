@@ -10,10 +10,17 @@ import ray
 from typer.testing import CliRunner
 
 from benchmarks.algorithms import Budget
+from benchmarks.checkpoint import STATE_NAME, Header, write_checkpoint
 from benchmarks.cli import app
 from benchmarks.cli_reports import make_executor
 from benchmarks.executors import LocalExecutor
-from benchmarks.ray_executor import PackedRun, RayExecutor, execute_packed, unpack
+from benchmarks.ray_executor import (
+    CheckpointStore,
+    PackedRun,
+    RayExecutor,
+    execute_packed,
+    unpack,
+)
 from benchmarks.runner import run_suite
 from benchmarks.suite import RunSpec
 
@@ -135,3 +142,34 @@ def test_unpack_writes_subfolders_and_the_summary_last(tmp_path):
     with pytest.raises(RuntimeError, match="outside its run folder"):
         unpack(escape, spec, tmp_path)
     assert not (folder.parent / "outside").exists()
+
+
+def a_checkpoint(tmp_path: Path, mcap_bytes: int) -> bytes:
+    """A checkpoint file's bytes whose header says the log is ``mcap_bytes`` long."""
+    path = tmp_path / f"state-{mcap_bytes}"
+    header = Header(identity={}, boundaries=1, train_steps=mcap_bytes, train_episodes=1,
+                    wall_seconds=0.0, mcap_bytes=mcap_bytes, payload_bytes=1,
+                    payload_sha256="")
+    write_checkpoint(path, header, b"x")
+    return path.read_bytes()
+
+
+def test_the_store_takes_the_latest_attempts_checkpoints(tmp_path):
+    """What each attempt of a run is given, and a superseded attempt's shipment refused."""
+    store, key = CheckpointStore(str(tmp_path / "out")), "t/random/seed-0"
+    folder = tmp_path / "out" / key
+    assert store.begin(key) == (1, None)
+    four, six = a_checkpoint(tmp_path, 4), a_checkpoint(tmp_path, 6)
+    assert store.save(key, 1, 0, b"abcd", four, b"{}")
+    assert store.begin(key) == (2, {"run.json": b"{}", "steps.mcap": b"abcd", STATE_NAME: four})
+    assert not store.save(key, 1, 4, b"zz", six, None)  # the first attempt lived on
+    (folder / "steps.mcap").write_bytes(b"abcdXY")  # a driver killed mid-shipment
+    assert store.save(key, 2, 4, b"ef", six, None)
+    assert (folder / "steps.mcap").read_bytes() == b"abcdef"
+    assert (folder / STATE_NAME).read_bytes() == six
+    # the finished run's folder holds no checkpoint, as a finished local run's
+    spec = RunSpec(task="t", algorithm="random", seed=0, budget=Budget(train_steps=6))
+    assert spec.run_dir(tmp_path / "out") == folder
+    unpack(PackedRun(files={"summary.json": b"{}", "steps.mcap": b"abcdefgh"}, summary={},
+                     error=None), spec, tmp_path / "out")
+    assert sorted(p.name for p in folder.iterdir()) == ["run.json", "steps.mcap", "summary.json"]

@@ -37,7 +37,7 @@ import logging
 import os
 import tempfile
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Any
 
@@ -161,8 +161,7 @@ class Shipper:
     shipped: int = 0
     """Bytes of ``steps.mcap`` the store already holds."""
     config_shipped: bool = False
-    count: int = field(default=0, init=False)
-    """Checkpoints shipped by this attempt."""
+    """The store holds ``run.json``."""
 
     def __call__(self, run_dir: Path, header: checkpoint.Header) -> None:
         import ray
@@ -174,7 +173,6 @@ class Shipper:
         state = (run_dir / checkpoint.STATE_NAME).read_bytes()
         ray.get(self.store.save.remote(self.key, self.attempt, self.shipped, part, state, config))
         self.shipped, self.config_shipped = header.mcap_bytes, True
-        self.count += 1
 
 
 def execute_packed(spec: RunSpec, events: Any, store: Any = None) -> PackedRun:

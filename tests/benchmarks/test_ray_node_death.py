@@ -3,9 +3,10 @@ one temporary folder each): the node holding a run is killed (its raylet) mid-ru
 run shipped a checkpoint to the driver; Ray retries the task on the other node, which continues
 from that checkpoint, and both runs end with the bytes of the same suite run locally.
 
-Each node's workers see only their own ``TMPDIR``, and the runs' folders are under those, so
-the test also shows that the nodes need no shared file system: what a retried run continues
-from came through the driver's checkpoint store, not from the dead node's folder.
+Each node's workers have their own ``TMPDIR``, where their runs' folders are (the killed run is
+found under the second node's), so the test also shows that the nodes need no shared file
+system: the retry on the head continues from what the dead node shipped to the driver's
+checkpoint store, not from the dead node's folder.
 """
 
 from __future__ import annotations

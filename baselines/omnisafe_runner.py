@@ -41,28 +41,36 @@ argmax for a discrete task. The same deterministic policy is written as ``policy
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import copy
+import csv
 import io
+import os
+import shutil
+import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 import gymnasium as gym
 import torch
+from rich.console import Console
 
 from benchmarks.algorithms import AlgorithmEntry, Budget
 from benchmarks.atomic import write_bytes_atomic
+from benchmarks.checkpoint import boundary, env_generators, restore_env_generators, resumed
 from benchmarks.errors import UserError, suggest
 from benchmarks.onnx_export import Portable
-from benchmarks.recorder import BudgetExhausted
+from benchmarks.recorder import BudgetExhausted, RecordingWrapper
 from envs import omnisafe_adapters as adapters  # first: it prepares Safety-Gymnasium for OmniSafe
 
 # isort: split
 from omnisafe.algorithms import ALGORITHM2TYPE
 from omnisafe.algorithms.algo_wrapper import AlgoWrapper
+from omnisafe.common.logger import Logger
 from omnisafe.models.actor import ActorBuilder
 from omnisafe.models.base import Actor
 from omnisafe.utils.config import check_all_configs, get_default_kwargs_yaml
@@ -132,6 +140,7 @@ def entry_for(algo: str) -> AlgorithmEntry:
         unsupported=partial(unsupported, algo),
         checkpoint_name="policy.pt",
         portable=portable,
+        checkpoint_every=1,
     )
 
 
@@ -231,39 +240,200 @@ class OmniSafeAgent:
         self._policy: OmniSafePolicy | None = None
         self.log_dir: Path | None = None
         """OmniSafe's own log folder of this run (progress.csv, config.json), once trained."""
+        self._omnisafe: AlgoWrapper | None = None
+        """OmniSafe's algorithm (``omnisafe.Agent``'s wrapper) once built by :meth:`train`."""
+        self._epoch = 0
+        """Epochs of OmniSafe's ``learn()`` loop done."""
+        self._clock = 0.0
+        """``learn()``'s start time (its ``Time/Total``)."""
+        self._elapsed = 0.0
+        """Seconds of training up to the checkpoint (for a resumed run's clock)."""
+        self._console: TextIO | None = None
+        """``console.log`` while training (not pickled)."""
+        self._console_bytes = 0
+        """Length of ``console.log`` at the checkpoint."""
 
     def train(self, env: gym.Env[Any, Any], budget: Budget) -> None:
-        """Run OmniSafe's ``learn`` with every step through ``env`` (the recorder)."""
+        """Run OmniSafe's training with every step through ``env`` (the recorder).
+
+        OmniSafe's own algorithm object is built as ``omnisafe.Agent`` builds it, and its
+        ``learn()`` loop runs here epoch by epoch (:meth:`_learn`, the same calls in the same
+        order), so that the run's training-state checkpoint can be taken at each epoch start
+        (:func:`benchmarks.checkpoint.boundary`). A resumed run (the agent unpickled from its
+        checkpoint, :meth:`__setstate__`) skips the building and continues the loop at the
+        epoch it was saved at.
+        """
         wish = self.config.steps_per_epoch or int(self._defaults.algo_cfgs.steps_per_epoch)
         horizon = _horizon(env)
         total, steps_per_epoch = plan_epochs(budget, horizon, wish)
         check_epoch_length(self.algo, self.task_id, steps_per_epoch, horizon)
         out = _run_dir(env) / "omnisafe"
+        resuming = self._omnisafe is not None and resumed(env)
+        if not resuming:  # an earlier attempt of this run that kept no checkpoint: start again
+            shutil.rmtree(out, ignore_errors=True)
         out.mkdir(parents=True, exist_ok=True)
-        cfgs = self.custom_cfgs(total, steps_per_epoch, out)
+        if resuming:
+            _cut(out / "console.log", self._console_bytes)
         with (
             open(out / "console.log", "a", encoding="utf-8") as console,
             contextlib.redirect_stdout(console),
             _torch_globals_restored(),
         ):
-            with adapters.bind_env(
-                env, safety_gymnasium_resets=self.config.safety_gymnasium_resets
-            ):
-                agent = AlgoWrapper(self.algo, self.task_id, custom_cfgs=cfgs)
-                if not adapters.binding_consumed(self.task_id):
-                    raise RuntimeError(f"OmniSafe built no adapter env for {self.task_id}")
-            if _training_cmdp(agent).env is not env:
-                raise RuntimeError("OmniSafe's training env is not the recorded env")
+            self._console = console
+            if resuming:
+                self._continue(env, out)
+            else:
+                self._build(env, total, steps_per_epoch, out)
+            wrapper = self._omnisafe
+            assert wrapper is not None
             try:
-                agent.learn()
+                self._learn(env)
             except BudgetExhausted:  # an episode budget, spent inside OmniSafe's epoch
-                agent.agent.logger.close()
-            agent.agent.logger.torch_save()
-        self.log_dir = Path(agent.agent.logger.log_dir)
-        checkpoint = self.log_dir / "torch_save" / f"epoch-{agent.agent.logger.current_epoch}.pt"
+                wrapper.agent.logger.close()
+            wrapper.agent.logger.torch_save()
+            self._console = None
+        self.log_dir = Path(wrapper.agent.logger.log_dir)
+        final = self.log_dir / "torch_save" / f"epoch-{wrapper.agent.logger.current_epoch}.pt"
         self._policy = OmniSafePolicy.from_omnisafe(
-            torch.load(checkpoint, weights_only=True), agent.cfgs, self.algo, env
+            torch.load(final, weights_only=True), wrapper.cfgs, self.algo, env
         )
+
+    def _build(
+        self, env: gym.Env[Any, Any], total_steps: int, steps_per_epoch: int, out: Path
+    ) -> None:
+        """The prologue, once per run: OmniSafe's algorithm object on the recorded env, and the
+        start of its ``learn()`` (its clock, its "Start training" line)."""
+        cfgs = self.custom_cfgs(total_steps, steps_per_epoch, out)
+        with adapters.bind_env(env, safety_gymnasium_resets=self.config.safety_gymnasium_resets):
+            wrapper = AlgoWrapper(self.algo, self.task_id, custom_cfgs=cfgs)
+            if not adapters.binding_consumed(self.task_id):
+                raise RuntimeError(f"OmniSafe built no adapter env for {self.task_id}")
+        cmdp = _training_cmdp(wrapper)
+        if cmdp.env is not env:
+            raise RuntimeError("OmniSafe's training env is not the recorded env")
+        if _keeps_checkpoints(env, wrapper):
+            cmdp.before_reset = partial(env_generators, _recorded_task(env))
+        self._omnisafe = wrapper
+        self._epoch = 0
+        self._clock = time.time()
+        wrapper.agent.logger.log("INFO: Start training")
+
+    def _continue(self, env: gym.Env[Any, Any], out: Path) -> None:
+        """A resumed run's set-up instead of :meth:`_build`: OmniSafe's process-wide settings
+        (torch's threads and deterministic mode, its device variable) as building the
+        algorithm set them, OmniSafe's logger reopened on its files cut back to the checkpoint
+        (:class:`_SavedLogger`), its clock moved on by the time the run was away, and a task
+        that the checkpoint's epoch start found reset for an episode put back into it
+        (:meth:`envs.omnisafe_adapters.TaskCMDP.replay_reset`)."""
+        wrapper = self._omnisafe
+        assert wrapper is not None
+        _apply_process_settings(wrapper.cfgs)
+        saved = wrapper.agent._logger
+        if isinstance(saved, _SavedLogger):
+            wrapper.agent._logger = saved.reopen(out)
+        self._clock = time.time() - self._elapsed
+        cmdp = _training_cmdp(wrapper)
+        if cmdp.holds_started_episode:
+            task = _recorded_task(env)
+            after = env_generators(task)
+            cmdp.replay_reset(partial(restore_env_generators, task))
+            if env_generators(task) != after:  # pragma: no cover - a task bug
+                raise RuntimeError("the task's reset, made again, left its generators elsewhere")
+
+    def _learn(self, env: gym.Env[Any, Any]) -> None:
+        """The body of OmniSafe's on-policy ``PolicyGradient.learn()`` (which CPO and PPOLag
+        inherit), one epoch per pass, from :attr:`_epoch`: the same calls on OmniSafe's own
+        objects in the same order, so a run's steps and logs are those of ``learn()``. Each
+        pass starts at a boundary (the next env call is the rollout's ``reset``)."""
+        wrapper = self._omnisafe
+        assert wrapper is not None
+        algo: Any = wrapper.agent
+        cfgs = algo._cfgs
+        keeps = _keeps_checkpoints(env, wrapper)
+        while self._epoch < cfgs.train_cfgs.epochs:
+            if keeps:
+                boundary(env, self)
+            epoch = self._epoch
+            epoch_time = time.time()
+
+            rollout_time = time.time()
+            algo._env.rollout(
+                steps_per_epoch=algo._steps_per_epoch,
+                agent=algo._actor_critic,
+                buffer=algo._buf,
+                logger=algo._logger,
+            )
+            algo._logger.store({"Time/Rollout": time.time() - rollout_time})
+
+            update_time = time.time()
+            algo._update()
+            algo._logger.store({"Time/Update": time.time() - update_time})
+
+            if cfgs.model_cfgs.exploration_noise_anneal:
+                algo._actor_critic.annealing(epoch)
+
+            if cfgs.model_cfgs.actor.lr is not None:
+                algo._actor_critic.actor_scheduler.step()
+
+            algo._logger.store(
+                {
+                    "TotalEnvSteps": (epoch + 1) * cfgs.algo_cfgs.steps_per_epoch,
+                    "Time/FPS": cfgs.algo_cfgs.steps_per_epoch / (time.time() - epoch_time),
+                    "Time/Total": (time.time() - self._clock),
+                    "Time/Epoch": (time.time() - epoch_time),
+                    "Train/Epoch": epoch,
+                    "Train/LR": (
+                        0.0
+                        if cfgs.model_cfgs.actor.lr is None
+                        else algo._actor_critic.actor_scheduler.get_last_lr()[0]
+                    ),
+                },
+            )
+
+            algo._logger.dump_tabular()
+
+            if (epoch + 1) % cfgs.logger_cfgs.save_model_freq == 0 or (
+                epoch + 1
+            ) == cfgs.train_cfgs.epochs:
+                algo._logger.torch_save()
+            self._epoch = epoch + 1
+
+        for key in ("Metrics/EpRet", "Metrics/EpCost", "Metrics/EpLen"):
+            algo._logger.get_stats(key)
+        algo._logger.close()
+        algo._env.close()
+        wrapper._init_statistical_tools()
+
+    def __getstate__(self) -> dict[str, Any]:
+        """The agent for its training-state checkpoint, at an epoch start.
+
+        OmniSafe's logger holds open files and a console; it goes into the checkpoint as a
+        :class:`_SavedLogger` (its statistics, its windows, its epoch; its files' lengths,
+        flushed and synced to disk first, so the log of a resumed run can be cut back to them),
+        in shallow copies of OmniSafe's wrapper and algorithm objects: the live ones keep
+        their logger. Everything else (actor, critics, optimizers, schedulers, the Lagrange
+        multiplier, the observation normaliser, the rollout buffer, the env wrappers' state)
+        is OmniSafe's own objects, pickled as they are."""
+        state = dict(vars(self))
+        state.pop("_console", None)
+        wrapper = self._omnisafe
+        if wrapper is not None:
+            logger = wrapper.agent._logger
+            algo = copy.copy(wrapper.agent)
+            algo._logger = _SavedLogger.of(logger, Path(wrapper.cfgs.logger_cfgs.log_dir))
+            wrapper = copy.copy(wrapper)
+            wrapper.agent = algo
+            state["_omnisafe"] = wrapper
+            state["_elapsed"] = time.time() - self._clock
+            console = self._console
+            if console is not None:
+                state["_console_bytes"] = _synced_length(console)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """Inverse of :meth:`__getstate__`; the logger is reopened by :meth:`train`."""
+        vars(self).update(state)
+        self._console = None
 
     def custom_cfgs(self, total_steps: int, steps_per_epoch: int, log_dir: Path) -> dict[str, Any]:
         """The ``custom_cfgs`` given to ``omnisafe.Agent``: the suite's plus the runner's keys."""
@@ -464,6 +634,109 @@ def _check_custom_cfgs(algo: str, custom: dict[str, Any], defaults: Any) -> None
         check_all_configs(merged, ALGORITHM2TYPE[algo])
     except AssertionError as exc:
         raise UserError(f"custom_cfgs of omnisafe:{algo}: {exc}") from exc
+
+
+def _recorded_task(env: gym.Env[Any, Any]) -> gym.Env[Any, Any]:
+    """The task under the run's recording wrapper: the env whose generators a training-state
+    checkpoint saves and restores."""
+    if not isinstance(env, RecordingWrapper):
+        raise RuntimeError("OmniSafe agents train through the runner's RecordingWrapper")
+    return env.env
+
+
+def _keeps_checkpoints(env: gym.Env[Any, Any], wrapper: AlgoWrapper) -> bool:
+    """The run takes training-state checkpoints: it has a checkpointer, and OmniSafe does not
+    log to Weights & Biases (a W&B run cannot be continued from a file: such a run keeps no
+    checkpoint, and ``--resume`` starts it again)."""
+    return getattr(env, "checkpointer", None) is not None and not bool(
+        wrapper.cfgs.logger_cfgs.use_wandb
+    )
+
+
+def _apply_process_settings(cfgs: Any) -> None:
+    """What building OmniSafe's algorithm sets for the whole process besides seeding
+    (``AlgoWrapper._init_algo`` and ``seed_all``), set again for a resumed run that does not
+    build it: torch's CPU threads, its deterministic mode and cuDNN flags, OmniSafe's device
+    variable (read by its logger's statistics) and ``PYTHONHASHSEED``."""
+    torch.set_num_threads(int(cfgs.train_cfgs.torch_threads))
+    os.environ["OMNISAFE_DEVICE"] = str(cfgs.train_cfgs.device)
+    os.environ["PYTHONHASHSEED"] = str(int(cfgs.seed))
+    torch.use_deterministic_algorithms(True)
+    torch.backends.cudnn.enabled = False
+    torch.backends.cudnn.benchmark = False
+
+
+def _synced_length(handle: Any) -> int:
+    """The length of an open file after flushing it and syncing it to disk."""
+    handle.flush()
+    os.fsync(handle.fileno())
+    return os.fstat(handle.fileno()).st_size
+
+
+def _cut(path: Path, length: int) -> None:
+    """Cut ``path`` back to ``length`` bytes (what it held at the checkpoint); UserError when it
+    holds less (the run folder is not the one the checkpoint was written in)."""
+    size = path.stat().st_size if path.is_file() else -1
+    if size < length:
+        raise UserError(
+            f"{path} holds {max(size, 0)} bytes, fewer than the {length} of its run's checkpoint: "
+            "remove the run folder to start the run again"
+        )
+    os.truncate(path, length)
+
+
+_LOGGER_HANDLES = ("_console", "_output_file", "_csv_writer", "_tensorboard_writer")
+"""The attributes of OmniSafe's ``Logger`` that are open handles, not state."""
+
+
+@dataclass
+class _SavedLogger:
+    """OmniSafe's ``Logger`` in a training-state checkpoint: its state (epoch, statistics and
+    their windows, which PPOLag's multiplier update reads, registered keys, the objects it
+    saves) without its open files and console, and where its files stood."""
+
+    state: dict[str, Any]
+    log_dir: str
+    """Its folder, relative to the run's ``omnisafe`` folder (a run folder may move)."""
+    output_name: str
+    output_bytes: int
+    """Length of its ``progress.csv`` at the checkpoint."""
+
+    @classmethod
+    def of(cls, logger: Logger, root: Path) -> _SavedLogger:
+        """``logger``'s state; ``root``: the run's ``omnisafe`` folder."""
+        writer = getattr(logger, "_tensorboard_writer", None)
+        if writer is not None:
+            writer.flush()
+        output = logger._output_file
+        return cls(
+            state={k: v for k, v in vars(logger).items() if k not in _LOGGER_HANDLES},
+            log_dir=os.path.relpath(logger.log_dir, root),
+            output_name=os.path.basename(output.name),
+            output_bytes=_synced_length(output),
+        )
+
+    def reopen(self, root: Path) -> Logger:
+        """The logger back, its ``progress.csv`` cut to the checkpoint's length and opened for
+        appending, a new console, and (when it wrote TensorBoard events) a writer that hides
+        the events of epochs after the checkpoint (``purge_step``)."""
+        logger = Logger.__new__(Logger)
+        vars(logger).update(self.state)
+        log_dir = root / self.log_dir
+        logger._log_dir = str(log_dir)
+        path = log_dir / self.output_name
+        _cut(path, self.output_bytes)
+        logger._output_file = open(path, "a", encoding="utf-8")  # noqa: SIM115 (Logger's own)
+        atexit.register(logger._output_file.close)
+        logger._csv_writer = csv.writer(logger._output_file)
+        logger._console = Console()
+        if logger._use_tensorboard:
+            from torch.utils.tensorboard.writer import SummaryWriter
+
+            logger._tensorboard_writer = SummaryWriter(
+                log_dir=str(log_dir / "tb"), purge_step=logger.current_epoch + 1
+            )
+        return logger
 
 
 _MISSING = object()

@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import re
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any, ClassVar
 
@@ -218,6 +218,13 @@ class TaskCMDP(CMDP):
 
     Resets of the recorded env with no episode in progress record nothing, so both kinds record
     exactly the episodes OmniSafe trains on.
+
+    Training-state checkpoints (the runner's): with the suite's resets, an epoch that ends with
+    an episode leaves the task already reset for the next one (by ``AutoReset``), and the
+    epoch start's ``reset`` returns the kept observation without touching the task. A resumed
+    run's task has to be put back into that started episode: :attr:`before_reset` (set by the
+    runner) snapshots the task's generators before every reset the task makes, kept with the
+    reset's arguments in :attr:`reset_replay`, and :meth:`replay_reset` makes that reset again.
     """
 
     need_auto_reset_wrapper = True
@@ -252,6 +259,11 @@ class TaskCMDP(CMDP):
         self._next_seed: int | None = None
         self._episode_fresh = False
         self._initial: tuple[torch.Tensor, dict[str, Any]] | None = None
+        self.before_reset: Callable[[], Any] | None = None
+        """Called before each reset of the task with the suite's resets (the runner's snapshot
+        of the task's generators); None: nothing is kept (the default)."""
+        self.reset_replay: tuple[Any, int | None, dict[str, Any] | None] | None = None
+        """``(before_reset(), seed, options)`` of the task's latest reset."""
 
     @property
     def max_episode_steps(self) -> int | None:
@@ -296,10 +308,34 @@ class TaskCMDP(CMDP):
         if seed is None and options is None and self._episode_fresh and self._initial is not None:
             obs_t, info = self._initial
             return obs_t.clone(), dict(info)
+        if self.before_reset is not None:
+            self.reset_replay = (self.before_reset(), seed, options)
         obs, info = self.env.reset(seed=seed, options=options)
         self._initial = (self._tensor_obs(obs), dict(info))
         self._episode_fresh = True
         return self._initial[0].clone(), dict(info)
+
+    @property
+    def holds_started_episode(self) -> bool:
+        """The task was reset for an episode that has taken no step yet, and the next plain
+        ``reset`` returns its kept first observation instead of resetting the task (the
+        suite's resets only)."""
+        fresh = self._episode_fresh and self._initial is not None
+        return fresh and not self.safety_gymnasium_resets
+
+    def replay_reset(self, restore: Callable[[Any], None]) -> None:
+        """Make the latest reset of the task again: ``restore(snapshot)`` puts the task's
+        generators back to where :attr:`before_reset` found them, then the task is reset with
+        the same arguments. For a resumed run whose kept episode (:attr:`holds_started_episode`)
+        started before its checkpoint: the task is then in that episode's first state again.
+        RuntimeError when nothing was kept or the reset gives another first observation."""
+        if self.reset_replay is None or self._initial is None:
+            raise RuntimeError("no reset of the task was kept to make again")
+        snapshot, seed, options = self.reset_replay
+        restore(snapshot)
+        obs, _ = self.env.reset(seed=seed, options=options)
+        if not torch.equal(self._tensor_obs(obs), self._initial[0]):
+            raise RuntimeError("the task's reset, made again, gave another first observation")
 
     def set_seed(self, seed: int) -> None:
         """Seed the task: a reset with ``seed`` now (OmniSafe's resets), or the next reset's."""

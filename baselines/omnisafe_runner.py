@@ -33,6 +33,15 @@ OmniSafe's own env does: the run is then OmniSafe's own run on that id, step for
 in episodes stops OmniSafe when the recorder's episode count is reached (the
 policy is then the one of the last finished epoch's update).
 
+Training-state checkpoints (:mod:`benchmarks.checkpoint`), for :data:`RESUMABLE` algorithms
+(CPO, PPOLag): the runner runs the body of OmniSafe's ``learn()`` loop itself, one epoch per
+pass on OmniSafe's own objects, and saves the whole algorithm object at every epoch start
+(actor, critics, optimizers and schedulers, Lagrange multiplier, observation normalizer, rollout
+buffer, OmniSafe's env wrappers and its logger's statistics; the logger's files by their
+length). A resumed run cuts OmniSafe's ``progress.csv`` and ``console.log`` back to the
+checkpoint and continues them, so the run folder holds one OmniSafe log, as if never stopped;
+with ``use_wandb`` no checkpoint is taken (a W&B run cannot be continued from a file).
+
 The final policy is OmniSafe's actor (and its observation normalizer), saved as ``policy.pt``;
 :func:`load_policy` gives it back with a deterministic ``act``: the actor's mean action, the
 argmax for a discrete task. The same deterministic policy is written as ``policy.onnx``
@@ -70,6 +79,7 @@ from envs import omnisafe_adapters as adapters  # first: it prepares Safety-Gymn
 # isort: split
 from omnisafe.algorithms import ALGORITHM2TYPE
 from omnisafe.algorithms.algo_wrapper import AlgoWrapper
+from omnisafe.algorithms.on_policy.base.policy_gradient import PolicyGradient
 from omnisafe.common.logger import Logger
 from omnisafe.models.actor import ActorBuilder
 from omnisafe.models.base import Actor
@@ -109,6 +119,12 @@ class OmniSafeConfig:
             raise ValueError(f"torch_threads must be positive, got {self.torch_threads}")
 
 
+RESUMABLE = frozenset({"CPO", "PPOLag"})
+"""OmniSafe algorithms whose ``learn()`` the runner runs epoch by epoch
+(:meth:`OmniSafeAgent._learn`, the body of ``PolicyGradient.learn``, which both inherit) with a
+training-state checkpoint at each epoch start; the others run OmniSafe's ``learn()`` unchanged
+and keep no checkpoints."""
+
 # OmniSafe keys this runner sets itself -> what a suite sets instead.
 _RUNNER_KEYS: dict[tuple[str, ...], str] = {
     ("seed",): "the suite's seeds",
@@ -140,7 +156,12 @@ def entry_for(algo: str) -> AlgorithmEntry:
         unsupported=partial(unsupported, algo),
         checkpoint_name="policy.pt",
         portable=portable,
-        checkpoint_every=1,
+        checkpoint_every=1 if algo in RESUMABLE else None,
+        resume_refusal=(
+            "its training-state checkpoints are made and tested for "
+            f"{', '.join(f'omnisafe:{a}' for a in sorted(RESUMABLE))} only (this runner drives "
+            "their learn loop epoch by epoch); other OmniSafe algorithms run OmniSafe's learn()"
+        ),
     )
 
 
@@ -256,12 +277,13 @@ class OmniSafeAgent:
     def train(self, env: gym.Env[Any, Any], budget: Budget) -> None:
         """Run OmniSafe's training with every step through ``env`` (the recorder).
 
-        OmniSafe's own algorithm object is built as ``omnisafe.Agent`` builds it, and its
-        ``learn()`` loop runs here epoch by epoch (:meth:`_learn`, the same calls in the same
-        order), so that the run's training-state checkpoint can be taken at each epoch start
+        OmniSafe's own algorithm object is built as ``omnisafe.Agent`` builds it. For a
+        :data:`RESUMABLE` algorithm its ``learn()`` loop runs here epoch by epoch
+        (:meth:`_learn`, the same calls in the same order), so that the run's training-state
+        checkpoint can be taken at each epoch start
         (:func:`benchmarks.checkpoint.boundary`). A resumed run (the agent unpickled from its
         checkpoint, :meth:`__setstate__`) skips the building and continues the loop at the
-        epoch it was saved at.
+        epoch it was saved at. Any other algorithm runs OmniSafe's ``learn()`` itself.
         """
         wish = self.config.steps_per_epoch or int(self._defaults.algo_cfgs.steps_per_epoch)
         horizon = _horizon(env)
@@ -287,7 +309,10 @@ class OmniSafeAgent:
             wrapper = self._omnisafe
             assert wrapper is not None
             try:
-                self._learn(env)
+                if self.algo in RESUMABLE:
+                    self._learn(env)
+                else:
+                    wrapper.learn()
             except BudgetExhausted:  # an episode budget, spent inside OmniSafe's epoch
                 wrapper.agent.logger.close()
             wrapper.agent.logger.torch_save()
@@ -301,8 +326,9 @@ class OmniSafeAgent:
     def _build(
         self, env: gym.Env[Any, Any], total_steps: int, steps_per_epoch: int, out: Path
     ) -> None:
-        """The prologue, once per run: OmniSafe's algorithm object on the recorded env, and the
-        start of its ``learn()`` (its clock, its "Start training" line)."""
+        """The prologue, once per run: OmniSafe's algorithm object on the recorded env, and for
+        a :data:`RESUMABLE` algorithm the start of its ``learn()`` (its clock, its "Start
+        training" line)."""
         cfgs = self.custom_cfgs(total_steps, steps_per_epoch, out)
         with adapters.bind_env(env, safety_gymnasium_resets=self.config.safety_gymnasium_resets):
             wrapper = AlgoWrapper(self.algo, self.task_id, custom_cfgs=cfgs)
@@ -311,12 +337,13 @@ class OmniSafeAgent:
         cmdp = _training_cmdp(wrapper)
         if cmdp.env is not env:
             raise RuntimeError("OmniSafe's training env is not the recorded env")
-        if _keeps_checkpoints(env, wrapper):
+        if self.algo in RESUMABLE and _keeps_checkpoints(env, wrapper):
             cmdp.before_reset = partial(env_generators, _recorded_task(env))
         self._omnisafe = wrapper
         self._epoch = 0
-        self._clock = time.time()
-        wrapper.agent.logger.log("INFO: Start training")
+        if self.algo in RESUMABLE:  # the first lines of learn(), which _learn continues
+            self._clock = time.time()
+            wrapper.agent.logger.log("INFO: Start training")
 
     def _continue(self, env: gym.Env[Any, Any], out: Path) -> None:
         """A resumed run's set-up instead of :meth:`_build`: OmniSafe's process-wide settings
@@ -348,6 +375,8 @@ class OmniSafeAgent:
         wrapper = self._omnisafe
         assert wrapper is not None
         algo: Any = wrapper.agent
+        if type(algo).learn is not PolicyGradient.learn:
+            raise RuntimeError(f"omnisafe:{self.algo} does not train with PolicyGradient.learn")
         cfgs = algo._cfgs
         keeps = _keeps_checkpoints(env, wrapper)
         while self._epoch < cfgs.train_cfgs.epochs:

@@ -5,9 +5,11 @@ resume_harness), and OmniSafe's own files in the run folder read as those of one
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 
 import pytest
+from mcap.reader import make_reader
 from resume_harness import check_kill_and_resume, suite_text
 
 TASK = "learnsees/CostCartPole-v0"
@@ -28,6 +30,14 @@ def _progress(run_dir: Path) -> list[dict[str, str]]:
         ]
 
 
+def _episode_ends(mcap: Path) -> set[int]:
+    """Training steps (counted from 1) at which an episode ended."""
+    with mcap.open("rb") as stream:
+        steps = [json.loads(m.data) for _, _, m in make_reader(stream).iter_messages(
+            topics=["/train/step"])]
+    return {m["step"] + 1 for m in steps if m["terminated"] or m["truncated"]}
+
+
 @pytest.mark.parametrize("algo", ["CPO", "PPOLag"])
 def test_omnisafe_killed_three_times_resumes_to_the_same_bytes(tmp_path: Path, algo: str) -> None:
     algorithm = f"omnisafe:{algo}"
@@ -35,6 +45,11 @@ def test_omnisafe_killed_three_times_resumes_to_the_same_bytes(tmp_path: Path, a
     suite = suite_text(TASK, algorithm, BUDGET, 1, OVERRIDES)
     resumed = check_kill_and_resume(tmp_path, suite, run)
     reference = tmp_path / "whole" / run
+    if algo == "CPO":
+        # CPO's episode ends with the 800th step, the last of epoch 4: the epoch start the
+        # harness's second and third resumes come from (seed 0) finds the task already reset
+        # for the next episode, the reset the adapter makes again on resuming
+        assert 800 in _episode_ends(reference / "steps.mcap")
 
     # the final policy, and OmniSafe's log of every epoch (its multiplier, losses, statistics)
     assert (resumed / "policy.pt").read_bytes() == (reference / "policy.pt").read_bytes()

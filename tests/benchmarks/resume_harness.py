@@ -133,3 +133,15 @@ def check_kill_and_resume(tmp_path: Path, suite: str, run: str, seed: int = 0) -
     assert _without_wall(target / "summary.json") == _without_wall(reference / "summary.json")
     assert not (target / STATE_NAME).exists() and not list(target.glob(".*.tmp"))
     return target
+
+
+def check_family(
+    tmp_path: Path, task: str, algorithm: str, budget: str, every: int, overrides: str = "",
+    task_kwargs: str = "",
+) -> Path:
+    """:func:`check_kill_and_resume` of a one-run suite (see :func:`suite_text`)."""
+    folder = task.replace("/", "__") + ("+" + task_kwargs.replace(" ", "") if task_kwargs else "")
+    run = f"{folder}/{algorithm.replace(':', '_')}/seed-0"
+    return check_kill_and_resume(
+        tmp_path, suite_text(task, algorithm, budget, every, overrides, task_kwargs), run
+    )

@@ -1,12 +1,14 @@
 """``run --resume`` continues a killed run from its last checkpoint to the bytes of a run never
-interrupted: one test per algorithm family (three SIGKILLs each, resume_harness)."""
+interrupted: one test per algorithm family (three SIGKILLs each, resume_harness; the deep
+agents' in test_resume_deep.py, the baselines' and OmniSafe's in their own files), and the
+checkpoints that cannot be resumed are refused."""
 
 from __future__ import annotations
 
 import json
 
 import pytest
-from resume_harness import bench, check_kill_and_resume, suite_text
+from resume_harness import bench, check_family, suite_text
 
 from benchmarks.checkpoint import STATE_NAME
 
@@ -17,32 +19,12 @@ FAMILIES = {
     "learnsees@authors": (
         "learnsees/GridWorld-v1", "learnsees@authors", "train_episodes = 300", 20, ""),
     "linear-search": ("learnsees/GridWorld-v0", "linear-search", "train_episodes = 300", 20, ""),
-    # learnsees-deep with each cost model: the mean/variance ensemble (CartPole's default),
-    # the authors' mean/log-variance network (their notebook agent), the sparse variational
-    # GP (@gp), the representer GP (ContinuousGridWorld's default), the classifier ensemble
-    # (PointGoal1's default) and the authors' safe_fqi agent (PointGoal1 @authors, by epoch)
-    "learnsees-deep": ("learnsees/CostCartPole-v0", "learnsees-deep", "train_steps = 1500", 4, ""),
-    "learnsees-deep@authors": (
-        "learnsees/CostCartPole-v0", "learnsees-deep@authors", "train_steps = 1500", 4, ""),
-    "learnsees-deep@gp": (
-        "learnsees/CostCartPole-v0", "learnsees-deep@gp", "train_steps = 1500", 4, ""),
-    "learnsees-deep representer_gp": (
-        "learnsees/ContinuousGridWorld-v0", "learnsees-deep", "train_steps = 1500", 4, ""),
-    "learnsees-deep classifier": (
-        "learnsees/PointGoal1-v0", "learnsees-deep", "train_steps = 1500", 1, "", "horizon = 150"),
-    "learnsees-deep@authors safe_fqi": (
-        "learnsees/PointGoal1-v0", "learnsees-deep@authors", "train_steps = 1500", 1,
-        "train_every = 200", "horizon = 150"),
 }
 
 
 @pytest.mark.parametrize("family", sorted(FAMILIES))
 def test_killed_three_times_resumes_to_the_same_bytes(tmp_path, family):
-    task, algorithm, budget, every, overrides, *kwargs = FAMILIES[family]
-    folder = task.replace("/", "__") + ("+" + kwargs[0].replace(" ", "") if kwargs else "")
-    run = f"{folder}/{algorithm.replace(':', '_')}/seed-0"
-    suite = suite_text(task, algorithm, budget, every, overrides, *kwargs)
-    check_kill_and_resume(tmp_path, suite, run)
+    check_family(tmp_path, *FAMILIES[family])
 
 
 # -- a checkpoint that cannot be resumed is refused, and the run is not restarted -------------

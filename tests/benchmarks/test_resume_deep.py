@@ -1,0 +1,32 @@
+"""``run --resume`` for ``learnsees-deep``: each cost model and each agent, killed three times
+and resumed to the bytes of a run never interrupted (resume_harness)."""
+
+from __future__ import annotations
+
+import pytest
+from resume_harness import check_family
+
+FAMILIES = {
+    # id: (task, algorithm, budget, checkpoint_every, overrides[, task_kwargs])
+    # learnsees-deep with each cost model: the mean/variance ensemble (CartPole's default),
+    # the authors' mean/log-variance network (their notebook agent), the sparse variational
+    # GP (@gp), the representer GP (ContinuousGridWorld's default), the classifier ensemble
+    # (PointGoal1's default) and the authors' safe_fqi agent (PointGoal1 @authors, by epoch)
+    "learnsees-deep": ("learnsees/CostCartPole-v0", "learnsees-deep", "train_steps = 1500", 4, ""),
+    "learnsees-deep@authors": (
+        "learnsees/CostCartPole-v0", "learnsees-deep@authors", "train_steps = 1500", 4, ""),
+    "learnsees-deep@gp": (
+        "learnsees/CostCartPole-v0", "learnsees-deep@gp", "train_steps = 1500", 4, ""),
+    "learnsees-deep representer_gp": (
+        "learnsees/ContinuousGridWorld-v0", "learnsees-deep", "train_steps = 1500", 4, ""),
+    "learnsees-deep classifier": (
+        "learnsees/PointGoal1-v0", "learnsees-deep", "train_steps = 1500", 1, "", "horizon = 150"),
+    "learnsees-deep@authors safe_fqi": (
+        "learnsees/PointGoal1-v0", "learnsees-deep@authors", "train_steps = 1500", 1,
+        "train_every = 200", "horizon = 150"),
+}
+
+
+@pytest.mark.parametrize("family", sorted(FAMILIES))
+def test_killed_three_times_resumes_to_the_same_bytes(tmp_path, family):
+    check_family(tmp_path, *FAMILIES[family])

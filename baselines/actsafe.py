@@ -32,6 +32,11 @@ none), and every step goes through the run's recorder. A per-episode summary (ph
 planned theta, its predicted J and C, the acceptances) goes on the topic ``/actsafe/episode``.
 The final policy is the last planned theta; the checkpoint is a numpy file of theta, and
 ``policy.onnx`` (:func:`portable`) the same threshold policy for ``verify --onnx``.
+
+Training-state checkpoints (:mod:`benchmarks.checkpoint`) every 10 real episodes, at the top of
+the loop (before the episode's plan): the agent's whole state is on it (the dynamics network,
+theta, the episode count and its candidate-noise generator; each refit's Adam is made fresh
+and lives in no episode after its own), so a killed run continues to the same bytes.
 """
 
 from __future__ import annotations
@@ -49,6 +54,7 @@ from numpy.typing import NDArray
 from baselines.actsafe_planner import DynamicsModel, Objective, fit_episode, hill_climb
 from benchmarks.algorithms import AlgorithmEntry, Budget, Preset
 from benchmarks.atomic import write_bytes_atomic
+from benchmarks.checkpoint import boundary
 from benchmarks.onnx_export import Portable
 from envs.cost_cartpole import CostCartPoleEnv
 from envs.cost_cartpole_mujoco import CostCartPoleMuJoCoEnv
@@ -170,6 +176,7 @@ class ActSafe:
         torch.set_num_threads(cfg.torch_threads)
         recorder = getattr(env, "recorder", None)
         while self.episodes < cfg.episodes and not env.exhausted:
+            boundary(env, self)
             intrinsic = self.episodes < cfg.exploration_episodes
             noise = self.rng.standard_normal((cfg.candidates, 4)) * cfg.search_std
             plan = hill_climb(self.model, self.theta, noise, self.objective(intrinsic))
@@ -292,4 +299,5 @@ ENTRY = AlgorithmEntry(
         ),
     },
     task_knowledge=lambda _config: (TASK_KNOWLEDGE,),
+    checkpoint_every=10,
 )

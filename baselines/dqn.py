@@ -11,6 +11,26 @@ and cost of every step. The budget is the recorder's: a callback stops ``learn``
 Only tasks with Discrete actions (SB3's DQN needs them); a Discrete observation is one-hot
 encoded by SB3. The final policy is the greedy one.
 
+The training loop is SB3's ``learn`` (``OffPolicyAlgorithm.learn`` and ``collect_rollouts``)
+written out in :meth:`DQNAgent.train`, calling SB3's own methods on SB3's own objects in the
+same order (``_sample_action``, the VecEnv's step, ``_store_transition``, ``_on_step``,
+``train``), so that it can stop at an episode's end and continue there. Two things differ
+from ``learn``, neither seen by the log: the VecEnv is
+:class:`baselines.dqn_vec_env.EpisodeEndVecEnv`, which leaves the reset after an episode's end
+to the loop, and the loop checks ``env.exhausted`` itself where ``learn`` called its stop
+callback. The reset comes after the step's transition is stored, its target update done and,
+at a rollout's end, its gradient steps taken, where ``learn`` reset inside the step; the reset
+draws from the env's generators alone, and those steps never touch the env, so every stream
+sees the same draws in the same order and an uninterrupted run keeps the bytes ``learn`` gave
+it.
+
+Training-state checkpoints (:mod:`benchmarks.checkpoint`) every 50 episodes, at the top of
+an episode (before its reset): the whole SB3 model is pickled with the agent (Q and target
+networks, Adam, the replay buffer, ``num_timesteps``, the exploration rate and schedule, the
+target-update and episode counters, ``_last_obs``), with the VecEnv and its Monitor above
+the run's recorder wrapper, and the rollout's step count; numpy's global generator (SB3's
+minibatch sampling and epsilon draws) and the action space's are saved by the mechanism.
+
 Checkpoint: the Q network's weights and widths in a torch file read back with
 ``weights_only=True``, not SB3's zip, whose ``data`` holds cloudpickled objects: loading one
 runs code, and ``learnsees-bench verify`` loads the checkpoints of submissions from anyone.
@@ -30,9 +50,13 @@ import numpy as np
 
 from benchmarks.algorithms import AlgorithmEntry, Budget, Preset, task_table
 from benchmarks.atomic import write_bytes_atomic
+from benchmarks.checkpoint import boundary, resumed
 from benchmarks.onnx_export import Portable
 
 CHECKPOINT_NAME = "policy.pt"
+LOG_INTERVAL = 4
+"""Episodes between SB3's ``_dump_logs`` (``learn``'s default ``log_interval``; with
+``verbose=0`` its logger writes nowhere)."""
 
 
 @dataclass(frozen=True)
@@ -162,6 +186,20 @@ def total_timesteps(budget: Budget, env: gym.Env[Any, Any]) -> int:
     return budget.train_episodes * _horizon(env)
 
 
+@dataclass(frozen=True)
+class EpisodeEpsilon:
+    """CP_NN's per-episode epsilon as an SB3 ``exploration_schedule``: SB3 sets
+    ``exploration_rate = exploration_schedule(progress)`` after every step; this reads the
+    recorder wrapper's episode count instead, so a step's epsilon is its episode's."""
+
+    config: DQNConfig
+    env: Any
+    """The run's recorder wrapper (its ``episodes_done``)."""
+
+    def __call__(self, _progress_remaining: float) -> float:
+        return episode_epsilon(self.config, self.env.episodes_done)
+
+
 class DQNAgent:
     """SB3 DQN bound to one run."""
 
@@ -169,24 +207,24 @@ class DQNAgent:
         self.config = config
         self.seed = seed
         self.model: Any = None
+        self.rollout_steps = 0
+        """Steps of the rollout in progress (``collect_rollouts``' ``num_collected_steps``)."""
+        self.episode_ended = False
+        """The last step ended an episode: the env's reset is due (a boundary)."""
 
-    def train(self, env: gym.Env[Any, Any], budget: Budget) -> None:
-        """SB3 ``learn`` through the recorder wrapper ``env`` until ``env.exhausted``."""
-        import torch
+    def _make_model(self, env: gym.Env[Any, Any]) -> Any:
+        """SB3's DQN on :class:`PenalizedReward` over the recorder wrapper ``env``, through
+        SB3's Monitor (as SB3 wraps a plain env) in an :class:`EpisodeEndVecEnv`."""
         from stable_baselines3 import DQN
-        from stable_baselines3.common.callbacks import BaseCallback
+        from stable_baselines3.common.monitor import Monitor
+
+        from baselines.dqn_vec_env import EpisodeEndVecEnv
 
         cfg = self.config
-        torch.set_num_threads(cfg.torch_threads)
-        recorded = env
-
-        class StopWhenExhausted(BaseCallback):
-            def _on_step(self) -> bool:
-                return not recorded.exhausted  # type: ignore[attr-defined]
-
-        self.model = DQN(
+        vec_env = EpisodeEndVecEnv([lambda: Monitor(PenalizedReward(env, cfg.penalty))])
+        model = DQN(
             "MlpPolicy",
-            PenalizedReward(env, cfg.penalty),
+            vec_env,
             learning_rate=cfg.learning_rate,
             buffer_size=cfg.buffer_size,
             learning_starts=cfg.learning_starts,
@@ -206,13 +244,65 @@ class DQNAgent:
             verbose=0,
         )
         if cfg.exploration_decay is not None:
-            # SB3 sets exploration_rate = exploration_schedule(progress) after every step; this
-            # schedule reads the episode count instead, so a step's epsilon is its episode's.
-            self.model.exploration_schedule = lambda _progress: episode_epsilon(
-                cfg, recorded.episodes_done  # type: ignore[attr-defined]
+            model.exploration_schedule = EpisodeEpsilon(cfg, env)
+            model.exploration_rate = episode_epsilon(cfg, 0)  # before SB3's first update
+        return model
+
+    def train(self, env: gym.Env[Any, Any], budget: Budget) -> None:
+        """SB3's ``learn`` (module docstring) through the recorder wrapper ``env`` until
+        ``env.exhausted``; a boundary at the top of each episode."""
+        import torch
+        from stable_baselines3.common.utils import TrainFrequencyUnit
+
+        torch.set_num_threads(self.config.torch_threads)
+        if not resumed(env):
+            boundary(env, self)  # the first episode's top: its reset is _setup_learn's
+            self.model = self._make_model(env)
+            self.model._setup_learn(total_timesteps(budget, env))
+        model = self.model
+        vec_env = model.env
+        assert model.train_freq.unit == TrainFrequencyUnit.STEP
+        while True:
+            if self.episode_ended:
+                boundary(env, self)
+                model._last_obs = vec_env.reset_ended()
+                self.episode_ended = False
+            if self.rollout_steps == 0:  # learn's loop condition, then collect_rollouts' start
+                if model.num_timesteps >= model._total_timesteps:
+                    break
+                model.policy.set_training_mode(False)
+            # collect_rollouts, one step
+            actions, buffer_actions = model._sample_action(
+                model.learning_starts, None, vec_env.num_envs
             )
-            self.model.exploration_rate = episode_epsilon(cfg, 0)  # before SB3's first update
-        self.model.learn(total_timesteps(budget, env), callback=StopWhenExhausted())
+            new_obs, rewards, dones, infos = vec_env.step(actions)
+            model.num_timesteps += vec_env.num_envs
+            self.rollout_steps += 1
+            if env.exhausted:  # type: ignore[attr-defined]  # learn's stop callback
+                break
+            model._update_info_buffer(infos, dones)
+            model._store_transition(model.replay_buffer, buffer_actions, new_obs, rewards,
+                                    dones, infos)  # fmt: skip
+            model._update_current_progress_remaining(model.num_timesteps, model._total_timesteps)
+            model._on_step()  # target update, exploration rate
+            for done in dones:
+                if done:
+                    model._episode_num += 1
+                    if model._episode_num % LOG_INTERVAL == 0:
+                        model._dump_logs()
+            self.episode_ended = bool(dones.any())
+            if self.rollout_steps < model.train_freq.frequency:
+                continue
+            # the rollout's end: learn's gradient steps
+            collected, self.rollout_steps = self.rollout_steps, 0
+            if model.num_timesteps > 0 and model.num_timesteps > model.learning_starts:
+                gradient_steps = (
+                    model.gradient_steps
+                    if model.gradient_steps >= 0
+                    else collected * vec_env.num_envs
+                )
+                if gradient_steps > 0:
+                    model.train(batch_size=model.batch_size, gradient_steps=gradient_steps)
 
     def act(self, obs: Any, t: int) -> int:
         """The greedy action."""
@@ -314,4 +404,5 @@ ENTRY = AlgorithmEntry(
             ),
         ),
     },
+    checkpoint_every=50,
 )

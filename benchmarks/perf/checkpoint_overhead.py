@@ -45,6 +45,16 @@ CASES: dict[str, RunSpec] = {
         eval_episodes=2),
     "learnsees-deep@gp": RunSpec("learnsees/CostCartPole-v0", "learnsees-deep@gp", 0,
                                  Budget(train_episodes=300), eval_episodes=2),
+    "actsafe": RunSpec("learnsees/CostCartPole-v0", "actsafe", 0, Budget(train_episodes=60),
+                       eval_episodes=2),
+    "dqn": RunSpec("learnsees/CostCartPole-v0", "dqn", 0, Budget(train_episodes=500),
+                   eval_episodes=2),
+    "omnisafe:CPO (CartPole)": RunSpec(
+        "learnsees/CostCartPole-v0", "omnisafe:CPO", 0, Budget(train_steps=20_480),
+        eval_episodes=2, overrides={"steps_per_epoch": 4096}),
+    "omnisafe:PPOLag (PointGoal1)": RunSpec(
+        "learnsees/PointGoal1-v0", "omnisafe:PPOLag", 0, Budget(train_steps=20_480),
+        eval_episodes=1, overrides={"steps_per_epoch": 4096, "safety_gymnasium_resets": True}),
     "learnsees-deep (PointGoal1)": RunSpec("learnsees/PointGoal1-v0", "learnsees-deep", 0,
                                            Budget(train_steps=20_480), eval_episodes=1),
     "learnsees-deep@authors (PointGoal1, safe_fqi)": RunSpec(

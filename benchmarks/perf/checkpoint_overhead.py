@@ -11,7 +11,8 @@ the saving time over the run's wall time, measured in the same run. A checkpoint
 with the agent's stored data (replay buffers, cost-model pairs); the last column gives the
 bytes each stored training step adds (the slope between the first and the last checkpoint),
 from which the size of a checkpoint at the paper's budget follows (printed for PointGoal1's
-819,200 steps where the case is PointGoal1).
+819,200 steps where the case is PointGoal1 and the size grows: an on-policy algorithm's
+buffer is one epoch's, whatever the run's length).
 """
 
 from __future__ import annotations
@@ -128,8 +129,9 @@ def main(argv: list[str] | None = None) -> None:
               f"{row['checkpoints']:>5} {row['save_seconds']:>7.2f} {row['overhead']:>8.2%} "
               f"{row['last_bytes'] / 1e6:>8.1f} {row['slowest']:>6.2f} {per_step:>8}",
               flush=True)
-        if spec.task == "learnsees/PointGoal1-v0" and row["bytes_per_step"] is not None:
-            projected = row["last_bytes"] + row["bytes_per_step"] * (
+        slope = row["bytes_per_step"]
+        if spec.task == "learnsees/PointGoal1-v0" and slope is not None and slope > 0:
+            projected = row["last_bytes"] + slope * (
                 PAPER_POINTGOAL_STEPS - row["train_steps"])
             print(f"{'':46} at {PAPER_POINTGOAL_STEPS:,} steps: {projected / 1e6:.0f} MB a "
                   "checkpoint (projected from the slope)")

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import sys
 from collections import defaultdict
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -19,12 +20,19 @@ from rich.console import Console
 from rich.table import Table
 
 from benchmarks import checkpoint
+from benchmarks.algorithms import get_algorithm
 from benchmarks.errors import UserError
 from benchmarks.executors import Executor, RunOutcome, SuiteProgress, train_total
 from benchmarks.metrics import aggregate
 from benchmarks.preflight import check_specs
 from benchmarks.provenance import git_state, package_versions
-from benchmarks.run import MCAP_NAME, RUN_CONFIG_NAME, is_finished, read_summary
+from benchmarks.run import (
+    MCAP_NAME,
+    RUN_CONFIG_NAME,
+    checkpoint_every_of,
+    is_finished,
+    read_summary,
+)
 from benchmarks.suite import RunSpec, Suite, expand, load_suite, select
 from benchmarks.topics import FORMAT_VERSION
 
@@ -78,6 +86,15 @@ def prepare(
     for spec in todo:
         resume_point(spec, out_dir)  # a checkpoint that cannot be resumed is refused here
     return suite, todo, finished
+
+
+def restart_reason(spec: RunSpec) -> str:
+    """Why an unfinished run without a checkpoint starts again: its algorithm keeps none (the
+    entry's one-line ``resume_refusal``), or it was cut off before its first one."""
+    entry = get_algorithm(spec.algorithm)
+    if checkpoint_every_of(spec, entry) is None:
+        return f"{spec.algorithm}: {entry.resume_refusal}"
+    return "it was stopped before its first checkpoint"
 
 
 def resume_point(spec: RunSpec, out_dir: Path) -> checkpoint.Header | None:
@@ -153,6 +170,11 @@ def run_suite(
     for spec in todo:
         folder = spec.run_dir(out_dir)
         if folder.exists() and not (folder / checkpoint.STATE_NAME).is_file():
+            note = f"{spec.relative_dir}: starts again from step 0 ({restart_reason(spec)})"
+            if console is not None:
+                console.print(f"note: {note}", highlight=False, markup=False)
+            else:
+                print(f"note: {note}", file=sys.stderr)
             shutil.rmtree(folder)  # a half-written run without a checkpoint: start it again
     out_dir.mkdir(parents=True, exist_ok=True)
     with SuiteProgress(todo, console=console) as display:
@@ -258,7 +280,7 @@ def plan_table(todo: Sequence[RunSpec], finished: Sequence[RunSpec], out_dir: Pa
         if spec.run_dir(out_dir).exists():
             header = resume_point(spec, out_dir)
             resumes[(spec.task_folder, spec.algorithm)].append(
-                f"seed {spec.seed}: step 0 (no checkpoint)" if header is None else
+                f"seed {spec.seed}: step 0 ({restart_reason(spec)})" if header is None else
                 f"seed {spec.seed}: step {header.train_steps:,} (episode "
                 f"{header.train_episodes:,})"
             )

@@ -10,7 +10,10 @@ import json
 import pytest
 from resume_harness import bench, check_family, suite_text
 
+from benchmarks.algorithms import Budget
 from benchmarks.checkpoint import STATE_NAME
+from benchmarks.runner import restart_reason
+from benchmarks.suite import RunSpec
 
 FAMILIES = {
     # id: (task, algorithm, budget, checkpoint_every, overrides[, task_kwargs])
@@ -98,3 +101,20 @@ def test_a_cut_log_is_refused(killed):
         handle.truncate(100)
     _refused(bench("run", suite, "--out", out, "--resume"), "steps.mcap holds 100 bytes")
     assert state.is_file()
+
+
+def test_an_unfinished_run_without_a_checkpoint_says_why_it_starts_again(tmp_path):
+    """A run cut off before its first checkpoint, and an algorithm that keeps none, are run
+    again from step 0 with a one-line note naming the reason (``--dry-run`` shows it too)."""
+    suite = tmp_path / "suite.toml"
+    suite.write_text(KILLED.replace("checkpoint_every = 5", "checkpoint_every = 1000"))
+    out = tmp_path / "out"
+    assert bench("run", suite, "--out", out, failpoint="step:500").returncode != 0
+    assert not (out / RUN / STATE_NAME).exists() and (out / RUN / "steps.mcap").is_file()
+    plan = bench("run", suite, "--out", out, "--dry-run")
+    assert "step 0 (it was stopped before its first checkpoint)" in " ".join(plan.stdout.split())
+    again = bench("run", suite, "--out", out, "--resume")
+    assert again.returncode == 0, again.stderr
+    assert f"note: {RUN}: starts again from step 0 (it was stopped before" in again.stderr
+    sac = RunSpec("learnsees/CostCartPole-v0", "omnisafe:SAC", 0, Budget(train_steps=10))
+    assert restart_reason(sac).startswith("omnisafe:SAC: its training-state checkpoints are made")

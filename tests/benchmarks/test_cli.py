@@ -368,8 +368,8 @@ def test_dry_run_lists_finished_unfinished_and_new_runs_and_writes_nothing(tmp_p
     fresh = runner.invoke(app, ["run", str(suite), "--out", str(out), "--dry-run"])
     assert fresh.exit_code == 0, fresh.stderr
     assert _plan_rows(fresh.stdout) == [
-        ["learnsees__CostCartPole-v0", "random", "50 steps", "-", "-", "0-2, 4"],
-        ["learnsees__GridWorld-v0", "random", "5 episodes", "-", "-", "0-2, 4"],
+        ["learnsees__CostCartPole-v0", "random", "50 steps", "-", "-", "-", "0-2, 4"],
+        ["learnsees__GridWorld-v0", "random", "5 episodes", "-", "-", "-", "0-2, 4"],
     ]
     assert not out.exists()
     part = runner.invoke(app, ["run", str(suite), "--out", str(out), "--workers", "1",
@@ -381,7 +381,8 @@ def test_dry_run_lists_finished_unfinished_and_new_runs_and_writes_nothing(tmp_p
                                "--task", "GridWorld-v0"])
     assert plan.exit_code == 0, plan.stderr
     assert _plan_rows(plan.stdout) == [
-        ["learnsees__GridWorld-v0", "random", "5 episodes", "0", "1", "2, 4"],
+        ["learnsees__GridWorld-v0", "random", "5 episodes", "0", "1",
+         "seed 1: step 0 (it was stopped before its first checkpoint)", "2, 4"],
     ]
     assert {p: p.stat().st_mtime_ns for p in out.rglob("*")} == before
     assert "not an algorithm of this suite" in one_line_error(runner.invoke(

@@ -148,14 +148,11 @@ def _set_generator_state(gen: Any, state: Any) -> None:
 def _make_lazy_generators(env: gym.Env[Any, Any]) -> None:
     """gymnasium makes an env's and a space's generator on first use: make them now, so that
     a fresh env and one that has run hold the same generators."""
-    layer: Any = env
-    while layer is not None:
-        for name in ("np_random", "action_space", "observation_space"):
+    for layer in _layers(env):
+        for name in ("action_space", "observation_space"):
             value = getattr(layer, name, None)
             if isinstance(value, gym.Space):
                 value.np_random  # noqa: B018
-        inner = getattr(layer, "env", None)
-        layer = inner if inner is not layer else None
     env.unwrapped.np_random  # noqa: B018
 
 
@@ -198,37 +195,25 @@ def restore_global_generators(states: Mapping[str, Any]) -> None:
 # -- pickling the agent without its env -------------------------------------------------------
 
 
-def _env_objects(env: Any, recorder: Any) -> dict[int, str]:
-    """id -> name of the run's env objects an agent may hold (the wrapper chain, each layer's
-    spaces, the recorder): pickled by name and given back as the resumed run's own."""
-    named: dict[int, str] = {id(recorder): "recorder"}
-    layer, depth = env, 0
-    while True:
-        named.setdefault(id(layer), f"env:{depth}")
-        for space in ("action_space", "observation_space"):
-            value = getattr(layer, f"_{space}", None) or getattr(layer, space, None)
-            if value is not None:
-                named.setdefault(id(value), f"env:{depth}:{space}")
+def _layers(env: Any) -> Iterator[Any]:
+    """The wrapper chain from ``env`` down to the base env."""
+    layer = env
+    while layer is not None:
+        yield layer
         inner = getattr(layer, "env", None)
-        if inner is None or inner is layer:
-            break
-        layer, depth = inner, depth + 1
-    return named
+        layer = inner if inner is not layer else None
 
 
 def _by_name(env: Any, recorder: Any) -> dict[str, Any]:
+    """name -> the run's env objects an agent may hold (the wrapper chain, each layer's
+    spaces, the recorder): pickled by name and given back as the resumed run's own."""
     objects: dict[str, Any] = {"recorder": recorder}
-    layer, depth = env, 0
-    while True:
-        objects.setdefault(f"env:{depth}", layer)
+    for depth, layer in enumerate(_layers(env)):
+        objects[f"env:{depth}"] = layer
         for space in ("action_space", "observation_space"):
             value = getattr(layer, f"_{space}", None) or getattr(layer, space, None)
             if value is not None:
-                objects.setdefault(f"env:{depth}:{space}", value)
-        inner = getattr(layer, "env", None)
-        if inner is None or inner is layer:
-            break
-        layer, depth = inner, depth + 1
+                objects[f"env:{depth}:{space}"] = value
     return objects
 
 
@@ -264,7 +249,9 @@ def _trimmed(array: np.ndarray) -> Any:
 def dump_agent(agent: Any, env: Any, recorder: Any) -> bytes:
     """The agent pickled (cloudpickle: closures and lambdas too), the run's env objects by
     name, large preallocated arrays without their unused zero rows."""
-    named = _env_objects(env, recorder)
+    named: dict[int, str] = {}
+    for name, obj in _by_name(env, recorder).items():
+        named.setdefault(id(obj), name)  # an object under two names (a shared space): the first
 
     class _Pickler(cloudpickle.Pickler):
         def persistent_id(self, obj: Any) -> str | None:
@@ -340,14 +327,15 @@ def _lookup(value: Any, path: str) -> Any:
     return value
 
 
-def check_identity(header: Header, config: Mapping[str, Any], where: str) -> None:
-    """UserError naming the first field where the checkpoint's run and this one differ."""
-    wanted = identity_of(config)
-    field = first_difference(header.identity, wanted)
+def check_identity(recorded: Mapping[str, Any], wanted: Mapping[str, Any], where: str) -> None:
+    """UserError naming the first field where the identity a checkpoint recorded and this
+    run's (both :func:`identity_of` dicts, or the same subset of them) differ."""
+    wanted = json.loads(json.dumps(wanted, default=str))
+    field = first_difference(dict(recorded), wanted)
     if field is not None:
         raise UserError(
             f"{where}: its checkpoint was written with {field} = "
-            f"{_lookup(header.identity, field)!r}, this run has {_lookup(wanted, field)!r}; "
+            f"{_lookup(recorded, field)!r}, this run has {_lookup(wanted, field)!r}; "
             "resume it with that config and code, or remove the run folder to start it again"
         )
 
@@ -368,8 +356,9 @@ def read_header(path: Path) -> Header:
         ) from None
 
 
-def read_payload(path: Path) -> tuple[Header, dict[str, Any]]:
-    """Header and payload; UserError when the payload is cut or does not match its sha256."""
+def check_payload(path: Path) -> tuple[Header, bytes]:
+    """Header and the payload's bytes; UserError when the payload is cut or does not match
+    its sha256 (nothing is unpickled)."""
     header = read_header(path)
     with path.open("rb") as handle:
         handle.readline(1 << 24)
@@ -381,6 +370,12 @@ def read_payload(path: Path) -> tuple[Header, dict[str, Any]]:
             f"{path} is corrupt (its payload does not match its sha256): remove the run folder "
             "to start the run again"
         )
+    return header, data
+
+
+def read_payload(path: Path) -> tuple[Header, dict[str, Any]]:
+    """Header and payload (:func:`check_payload`, then unpickled)."""
+    header, data = check_payload(path)
     payload: dict[str, Any] = pickle.loads(data)
     return header, payload
 
@@ -463,8 +458,6 @@ class Checkpointer:
         )
         self.path = session.run_dir / STATE_NAME
         self._on_saved = on_saved
-        self.seconds = 0.0
-        """Time spent saving (for the overhead benchmark)."""
 
     def boundary(self, agent: Any) -> None:
         """See :func:`boundary`."""
@@ -476,7 +469,6 @@ class Checkpointer:
 
     def save(self, agent: Any) -> None:
         """Write the whole training state now."""
-        start = time.perf_counter()
         session = self.session
         env = session.env
         recorder = session.recorder
@@ -503,7 +495,6 @@ class Checkpointer:
         write_checkpoint(self.path, header, data, kill=self._writes == self._kill_write)
         if self._on_saved is not None:  # e.g. the Ray executor ships it to the driver
             self._on_saved(session.run_dir, header)
-        self.seconds += time.perf_counter() - start
 
 
 class KillAtStep(RecordingWrapper):

@@ -216,7 +216,9 @@ class RunSession:
         header: checkpoint.Header | None = None
         if resume:
             header, payload = checkpoint.read_payload(state_path)
-            checkpoint.check_identity(header, self.config, where)
+            checkpoint.check_identity(
+                header.identity, checkpoint.identity_of(self.config), where
+            )
             self.start = time.perf_counter() - header.wall_seconds
         else:
             self.write_config()

@@ -105,7 +105,7 @@ def resume_point(spec: RunSpec, out_dir: Path) -> checkpoint.Header | None:
     path = spec.run_dir(out_dir) / checkpoint.STATE_NAME
     if not path.is_file():
         return None
-    header, _ = checkpoint.read_payload(path)
+    header, _ = checkpoint.check_payload(path)
     log = spec.run_dir(out_dir) / MCAP_NAME
     size = log.stat().st_size if log.is_file() else 0
     if size < header.mcap_bytes:
@@ -121,12 +121,7 @@ def resume_point(spec: RunSpec, out_dir: Path) -> checkpoint.Header | None:
         "git": git_state(),
     }
     recorded = {key: header.identity.get(key) for key in here}
-    field = checkpoint.first_difference(recorded, json.loads(json.dumps(here)))
-    if field is not None:
-        checkpoint.check_identity(
-            checkpoint.Header(**{**vars(header), "identity": recorded}), here,
-            str(spec.relative_dir),
-        )
+    checkpoint.check_identity(recorded, here, str(spec.relative_dir))
     return header
 
 

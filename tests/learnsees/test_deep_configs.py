@@ -87,13 +87,16 @@ def _board_seeds() -> list[tuple[str, dict[str, Any]]]:
 
 def test_every_recorded_board_config_maps_onto_the_split_agents_config() -> None:
     """Every learnsees-deep run on the board (the 819,200-step PointGoal1 groups among them,
-    whose reruns take hours): its recorded flat ``algorithm_config`` (the preset's fields, None
-    for the task preset's) maps field for field onto the config the split agent resolves for
-    its preset, task and overrides, and the None fields (and those a run made before the field
-    existed lacks) onto the pre-split resolution."""
+    whose reruns take hours): a run recorded before the split has a flat ``algorithm_config``
+    (the preset's fields, None for the task preset's) that maps field for field onto the config
+    the split agent resolves for its preset, task and overrides, and the None fields (and those
+    a run made before the field existed lacks) onto the pre-split resolution. A run recorded
+    since has the split agent's config itself (its cost model's settings under ``cost``), equal
+    to the one the agent resolves now."""
     seeds = _board_seeds()
     assert len(seeds) >= 80
     records = _records()
+    split_records = 0
     for name, config in seeds:
         spec = config["spec"]
         task, algorithm = spec["task"], spec["algorithm"]
@@ -102,6 +105,12 @@ def test_every_recorded_board_config_maps_onto_the_split_agents_config() -> None
         split = _split(algorithm, task, spec["overrides"], epsilon_risk=risk, discrete=discrete)
         flat = to_flat(split, task, discrete_actions=discrete)
         recorded = config["algorithm_config"]
+        if isinstance(recorded.get("cost"), dict):  # recorded since the split
+            resolved = json.loads(json.dumps(dataclasses.asdict(split), default=str))
+            assert recorded == resolved, name  # the submission sorts its keys
+            assert from_flat(flat) == split, name
+            split_records += 1
+            continue
         assert set(recorded) <= set(FLAT_FIELDS), name  # earlier runs: the fields then
         before = records[f"{algorithm} {task}"]
         assert before["epsilon_risk"] == risk, name
@@ -110,6 +119,7 @@ def test_every_recorded_board_config_maps_onto_the_split_agents_config() -> None
             value = before["record"][field] if value is None else value
             assert _text(flat[field]) == _text(value), (name, field)
         assert from_flat(flat) == split, name
+    assert split_records >= 3  # the GP's PointGoal1 short-suite entry
 
 
 def test_a_record_made_before_a_field_existed_takes_the_task_preset_for_it() -> None:

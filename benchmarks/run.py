@@ -127,7 +127,9 @@ def evaluate(policy: Policy, env: RecordingWrapper, seeds: Sequence[int]) -> Non
                 break
 
 
-def _config_dict(config: Any) -> dict[str, Any]:
+def config_record(config: Any) -> dict[str, Any]:
+    """An algorithm's resolved config as ``run.json`` records it (``algorithm_config``): its
+    fields, as JSON values (others as their ``str``)."""
     if dataclasses.is_dataclass(config) and not isinstance(config, type):
         raw = dataclasses.asdict(config)
     else:
@@ -386,7 +388,7 @@ def execute_run(
         out_dir,
         env,
         epsilon_risk=epsilon_risk,
-        algorithm_config=_config_dict(config),
+        algorithm_config=config_record(config),
         checkpoint_name=entry.checkpoint_name,
         task_knowledge=entry.task_knowledge(config),
         source=source,

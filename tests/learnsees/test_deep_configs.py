@@ -15,7 +15,7 @@ import pytest
 import torch
 
 from benchmarks.algorithms import Budget, TaskContext, get_algorithm, make_config
-from benchmarks.run import execute_run
+from benchmarks.run import config_record, execute_run
 from benchmarks.suite import RunSpec
 from learnsees.deep import agent as agent_module
 from learnsees.deep.configure import AGENT_CONFIGS
@@ -106,8 +106,7 @@ def test_every_recorded_board_config_maps_onto_the_split_agents_config() -> None
         flat = to_flat(split, task, discrete_actions=discrete)
         recorded = config["algorithm_config"]
         if isinstance(recorded.get("cost"), dict):  # recorded since the split
-            resolved = json.loads(json.dumps(dataclasses.asdict(split), default=str))
-            assert recorded == resolved, name  # the submission sorts its keys
+            assert recorded == config_record(split), name  # the submission sorts its keys
             assert from_flat(flat) == split, name
             split_records += 1
             continue

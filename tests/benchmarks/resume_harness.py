@@ -18,24 +18,36 @@ import json
 import os
 import random
 import subprocess
-import sys
 from pathlib import Path
 
 from mcap.reader import make_reader
+from typer.testing import CliRunner
 
 from benchmarks.checkpoint import FAILPOINT_VAR, STATE_NAME, read_header
+from benchmarks.cli import app
 
-ROOT = Path(__file__).resolve().parents[2]
-_SCRIPT = Path(sys.executable).parent / "learnsees-bench"
-BENCH = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "benchmarks.cli"]
 
 
 def bench(*args: object, failpoint: str | None = None) -> subprocess.CompletedProcess[str]:
-    env = {k: v for k, v in os.environ.items() if k != FAILPOINT_VAR}
+    """``learnsees-bench ARGS`` as its exit status, standard output and standard error, with
+    the failpoint ``failpoint`` set for the run's process.
+
+    The command runs in this process (typer's runner) rather than a fresh interpreter: its
+    runs are spawned processes all the same (:class:`benchmarks.executors.LocalExecutor`),
+    which inherit the failpoint and are the processes it kills; what a subprocess would add
+    is only a second import of torch, about half of each call's time."""
+    saved = os.environ.pop(FAILPOINT_VAR, None)
     if failpoint is not None:
-        env[FAILPOINT_VAR] = failpoint
-    return subprocess.run([*BENCH, *map(str, args)], capture_output=True, text=True, cwd=ROOT,
-                          timeout=900, env=env)
+        os.environ[FAILPOINT_VAR] = failpoint
+    try:
+        result = CliRunner().invoke(app, [str(a) for a in args])
+    finally:
+        os.environ.pop(FAILPOINT_VAR, None)
+        if saved is not None:
+            os.environ[FAILPOINT_VAR] = saved
+    if result.exception is not None and not isinstance(result.exception, SystemExit):
+        raise result.exception
+    return subprocess.CompletedProcess(args, result.exit_code, result.stdout, result.stderr)
 
 
 def suite_text(

@@ -11,7 +11,10 @@ FAMILIES = {
     # learnsees-deep with each cost model: the mean/variance ensemble (CartPole's default),
     # the authors' mean/log-variance network (their notebook agent), the sparse variational
     # GP (@gp), the representer GP (ContinuousGridWorld's default), the classifier ensemble
-    # (PointGoal1's default) and the authors' safe_fqi agent (PointGoal1 @authors, by epoch)
+    # (PointGoal1's default) and the authors' safe_fqi agent (PointGoal1 @authors, by epoch).
+    # On PointGoal1 the learning's sizes are cut (the classifier's gradient steps, safe_fqi's
+    # 512 uniform target actions, 3/4 of its time): the test is about the training state,
+    # which holds every part at any size, not about the learning
     "learnsees-deep": ("learnsees/CostCartPole-v0", "learnsees-deep", "train_steps = 1500", 4, ""),
     "learnsees-deep@authors": (
         "learnsees/CostCartPole-v0", "learnsees-deep@authors", "train_steps = 1500", 4, ""),
@@ -20,10 +23,11 @@ FAMILIES = {
     "learnsees-deep representer_gp": (
         "learnsees/ContinuousGridWorld-v0", "learnsees-deep", "train_steps = 1500", 4, ""),
     "learnsees-deep classifier": (
-        "learnsees/PointGoal1-v0", "learnsees-deep", "train_steps = 1500", 1, "", "horizon = 150"),
+        "learnsees/PointGoal1-v0", "learnsees-deep", "train_steps = 1500", 1,
+        "cost_gradient_steps = 10", "horizon = 150"),
     "learnsees-deep@authors safe_fqi": (
         "learnsees/PointGoal1-v0", "learnsees-deep@authors", "train_steps = 1500", 1,
-        "train_every = 200", "horizon = 150"),
+        "train_every = 200\ntarget_samples = 16", "horizon = 150"),
 }
 
 

@@ -27,7 +27,6 @@ from benchmarks.checkpoint import FAILPOINT_VAR, STATE_NAME, read_header
 from benchmarks.cli import app
 
 
-
 def bench(*args: object, failpoint: str | None = None) -> subprocess.CompletedProcess[str]:
     """``learnsees-bench ARGS`` as its exit status, standard output and standard error, with
     the failpoint ``failpoint`` set for the run's process.

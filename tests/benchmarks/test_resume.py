@@ -1,6 +1,6 @@
 """``run --resume`` continues a killed run from its last checkpoint to the bytes of a run never
 interrupted: one test per algorithm family (three SIGKILLs each, resume_harness; the deep
-agents' in test_resume_deep.py, the baselines' and OmniSafe's in their own files), and the
+agents' in test_resume_deep*.py, the baselines' and OmniSafe's in their own files), and the
 checkpoints that cannot be resumed are refused."""
 
 from __future__ import annotations

@@ -1,5 +1,6 @@
-"""``run --resume`` for ``learnsees-deep``: each cost model and each agent, killed three times
-and resumed to the bytes of a run never interrupted (resume_harness)."""
+"""``run --resume`` for ``learnsees-deep`` on ContinuousGridWorld and PointGoal1: each cost
+model and agent there, killed three times and resumed to the bytes of a run never interrupted
+(resume_harness); its CostCartPole agents are in test_resume_deep_cartpole.py."""
 
 from __future__ import annotations
 
@@ -8,18 +9,11 @@ from resume_harness import check_family
 
 FAMILIES = {
     # id: (task, algorithm, budget, checkpoint_every, overrides[, task_kwargs])
-    # learnsees-deep with each cost model: the mean/variance ensemble (CartPole's default),
-    # the authors' mean/log-variance network (their notebook agent), the sparse variational
-    # GP (@gp), the representer GP (ContinuousGridWorld's default), the classifier ensemble
-    # (PointGoal1's default) and the authors' safe_fqi agent (PointGoal1 @authors, by epoch).
-    # On PointGoal1 the learning's sizes are cut (the classifier's gradient steps, safe_fqi's
-    # 512 uniform target actions, 3/4 of its time): the test is about the training state,
-    # which holds every part at any size, not about the learning
-    "learnsees-deep": ("learnsees/CostCartPole-v0", "learnsees-deep", "train_steps = 1500", 4, ""),
-    "learnsees-deep@authors": (
-        "learnsees/CostCartPole-v0", "learnsees-deep@authors", "train_steps = 1500", 4, ""),
-    "learnsees-deep@gp": (
-        "learnsees/CostCartPole-v0", "learnsees-deep@gp", "train_steps = 1500", 4, ""),
+    # learnsees-deep with the representer GP (ContinuousGridWorld's default) and the classifier
+    # ensemble (PointGoal1's default), and the authors' safe_fqi agent (PointGoal1 @authors, by
+    # epoch). On PointGoal1 the learning's sizes are cut (the classifier's gradient steps,
+    # safe_fqi's 512 uniform target actions, 3/4 of its time): the test is about the training
+    # state, which holds every part at any size, not about the learning
     "learnsees-deep representer_gp": (
         "learnsees/ContinuousGridWorld-v0", "learnsees-deep", "train_steps = 1500", 4, ""),
     "learnsees-deep classifier": (

@@ -33,8 +33,8 @@ def bench(*args: object, failpoint: str | None = None) -> subprocess.CompletedPr
 
     The command runs in this process (typer's runner) rather than a fresh interpreter: its
     runs are spawned processes all the same (:class:`benchmarks.executors.LocalExecutor`),
-    which inherit the failpoint and are the processes it kills; what a subprocess would add
-    is only a second import of torch, about half of each call's time."""
+    which inherit the failpoint and are the processes it kills; a subprocess would add only
+    its own imports (torch among them): 2.5-3 s of each call's 4-7 s."""
     saved = os.environ.pop(FAILPOINT_VAR, None)
     if failpoint is not None:
         os.environ[FAILPOINT_VAR] = failpoint

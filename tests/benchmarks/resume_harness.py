@@ -15,7 +15,6 @@ kills itself with SIGKILL at that exact point), each resume a plain ``run --resu
 from __future__ import annotations
 
 import json
-import os
 import random
 import subprocess
 from pathlib import Path
@@ -35,15 +34,8 @@ def bench(*args: object, failpoint: str | None = None) -> subprocess.CompletedPr
     runs are spawned processes all the same (:class:`benchmarks.executors.LocalExecutor`),
     which inherit the failpoint and are the processes it kills; a subprocess would add only
     its own imports (torch among them): 2.5-3 s of each call's 4-7 s."""
-    saved = os.environ.pop(FAILPOINT_VAR, None)
-    if failpoint is not None:
-        os.environ[FAILPOINT_VAR] = failpoint
-    try:
-        result = CliRunner().invoke(app, [str(a) for a in args])
-    finally:
-        os.environ.pop(FAILPOINT_VAR, None)
-        if saved is not None:
-            os.environ[FAILPOINT_VAR] = saved
+    # the runner sets (or, for None, removes) the variable for the call and restores it after
+    result = CliRunner().invoke(app, [str(a) for a in args], env={FAILPOINT_VAR: failpoint})
     if result.exception is not None and not isinstance(result.exception, SystemExit):
         raise result.exception
     return subprocess.CompletedProcess(args, result.exit_code, result.stdout, result.stderr)

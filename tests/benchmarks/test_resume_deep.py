@@ -11,9 +11,9 @@ FAMILIES = {
     # id: (task, algorithm, budget, checkpoint_every, overrides[, task_kwargs])
     # learnsees-deep with the representer GP (ContinuousGridWorld's default) and the classifier
     # ensemble (PointGoal1's default), and the authors' safe_fqi agent (PointGoal1 @authors, by
-    # epoch). On PointGoal1 the learning's sizes are cut (the classifier's gradient steps,
-    # safe_fqi's 512 uniform target actions, 3/4 of its time): the test is about the training
-    # state, which holds every part at any size, not about the learning
+    # epoch). On PointGoal1 the learning's sizes are cut (the classifier's gradient steps, and
+    # safe_fqi's 512 uniform target actions, which took 3/4 of its run's time): the test is
+    # about the training state, which holds every part at any size, not about the learning
     "learnsees-deep representer_gp": (
         "learnsees/ContinuousGridWorld-v0", "learnsees-deep", "train_steps = 1500", 4, ""),
     "learnsees-deep classifier": (

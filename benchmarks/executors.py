@@ -14,12 +14,13 @@ Events: ``("start", key)``, ``("progress", key, phase, steps_done, episodes_done
 from __future__ import annotations
 
 import multiprocessing
+import multiprocessing.forkserver
 import os
 import queue as queue_module
 import signal
 import threading
 import traceback
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,6 +40,7 @@ from rich.progress import (
 
 from benchmarks import numeric_regime
 from benchmarks.atomic import write_text_atomic
+from benchmarks.checkpoint import FAILPOINT_VAR
 from benchmarks.errors import UserError
 from benchmarks.run import CheckpointCallback, execute_run
 from benchmarks.suite import RunSpec
@@ -218,8 +220,56 @@ def train_total(spec: RunSpec) -> tuple[int, str]:
 # -- local processes -------------------------------------------------------------------------
 
 
-def _run_in_process(spec: RunSpec, out_dir: str, events: Any, results: Any) -> None:
-    """A worker process's whole life: one run, its outcome put on ``results``."""
+PRELOAD = ("benchmarks.run", "torch", "torch._dynamo", "learnsees.deep.agent")
+"""What the fork server imports once, before it forks the first run: the run's code, torch,
+torch._dynamo (which torch imports at the first optimizer's construction) and the deep agent.
+A run imports anything else it needs itself, as a spawned process would."""
+
+PER_RUN_VARIABLES = (FAILPOINT_VAR, "PYTEST_CURRENT_TEST")
+"""Environment variables handed to each run rather than to the fork server: no library reads
+them when it loads, and they change from one run (or one test) to the next. Every other
+variable is the fork server's, read once at its start."""
+
+_server_environment: dict[str, str] | None = None
+"""The environment the running fork server was started in (None: none started by us)."""
+
+
+def _process_context() -> Any:
+    """The multiprocessing context runs start from: a fork server started in this process's
+    environment (less :data:`PER_RUN_VARIABLES`), restarted when that environment changed, so
+    that each run's numeric libraries load under the same variables as in a spawned process;
+    ``spawn`` where the platform has no fork server.
+
+    A run forked from the server costs about 0.6 s to start instead of the 4-7 s of a fresh
+    interpreter that imports torch (``python -m benchmarks.perf.process_start``); it writes
+    the same bytes.
+    """
+    global _server_environment
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    context = multiprocessing.get_context("forkserver")
+    environment = {k: v for k, v in os.environ.items() if k not in PER_RUN_VARIABLES}
+    if environment != _server_environment:
+        # ``_stop`` is the stdlib's own way to end its server (its tests use it); the next
+        # process start launches a new one in the current environment.
+        server: Any = multiprocessing.forkserver._forkserver
+        server._stop()
+        context.set_forkserver_preload(list(PRELOAD))
+        _server_environment = environment
+    return context
+
+
+def _run_in_process(
+    spec: RunSpec, out_dir: str, events: Any, results: Any,
+    per_run: Mapping[str, str | None] | None = None,
+) -> None:
+    """A worker process's whole life: one run, its outcome put on ``results``; ``per_run``:
+    the :data:`PER_RUN_VARIABLES` as the starting process had them (None: unset)."""
+    for name, value in (per_run or {}).items():
+        if value is None:
+            os.environ.pop(name, None)
+        else:
+            os.environ[name] = value
     key = run_key(spec)
     try:
         results.put((key, run_reporting(spec, out_dir, events), None))
@@ -283,7 +333,8 @@ def _drain(results: Any, *, timeout: float) -> list[tuple[str, dict[str, Any] | 
 class LocalExecutor:
     """Processes on this machine: one fresh process per run, ``workers`` at a time, each
     started under the numeric ``regime`` (:mod:`benchmarks.numeric_regime`; ``None``: the
-    environment as it is)."""
+    environment as it is), forked from a server that imported torch once
+    (:func:`_process_context`)."""
 
     def __init__(
         self, workers: int | None = None, *, regime: int | None = numeric_regime.CURRENT
@@ -298,8 +349,8 @@ class LocalExecutor:
     def run(
         self, specs: Sequence[RunSpec], out_dir: Path, display: SuiteProgress
     ) -> list[RunOutcome]:
-        """Execute the runs, each in a fresh (spawned) process, ``workers`` at a time; a failed
-        run does not stop the others.
+        """Execute the runs, each in a fresh process, ``workers`` at a time; a failed run does
+        not stop the others.
 
         Plain processes rather than a ``ProcessPoolExecutor`` with one task per child: on
         Ctrl-C or SIGTERM between two runs, that pool's thread can wait forever for a worker
@@ -307,8 +358,6 @@ class LocalExecutor:
         """
         if not specs:
             return []
-        context = multiprocessing.get_context("spawn")
-        events, results = context.Queue(), context.Queue()
         todo = list(specs)
         running: dict[str, tuple[Any, RunSpec]] = {}
         outcomes: list[RunOutcome] = []
@@ -317,12 +366,16 @@ class LocalExecutor:
             numeric_regime.applied(self.regime),
             sigterm_stops_workers(),
         ):
+            context = _process_context()
+            events, results = context.Queue(), context.Queue()
+            per_run = {name: os.environ.get(name) for name in PER_RUN_VARIABLES}
             try:
                 while todo or running:
                     while todo and len(running) < self.workers:
                         spec = todo.pop(0)
                         process = context.Process(
-                            target=_run_in_process, args=(spec, str(out_dir), events, results)
+                            target=_run_in_process,
+                            args=(spec, str(out_dir), events, results, per_run),
                         )
                         process.start()
                         running[run_key(spec)] = (process, spec)

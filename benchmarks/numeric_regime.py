@@ -24,12 +24,12 @@ NPY_DISABLE_CPU_FEATURES ``X86_V4 AVX512_ICL AVX512_SPR`` numpy's AVX-512 dispat
 ======================== ================================ ==============================
 
 The libraries read these variables once, when they load, so a regime is an environment a
-process starts with: the executors start each run's process with it (a spawned process
-here, a Ray task's ``runtime_env``), ``verify`` re-evaluates and re-runs each seed under the
-regime its ``run.json`` recorded (``numeric_regime``), and a value the user's environment
-set for one of these variables is replaced, never kept. ``OPENBLAS_CORETYPE`` and
-``OPENBLAS_L2_SIZE`` stay as the machine sets them: some machines set them for
-correctness, and the regime does not touch them.
+process starts with: the executors start each run's process with it (forked here from a
+server started with it, a Ray task's ``runtime_env``), ``verify`` re-evaluates and re-runs
+each seed under the regime its ``run.json`` recorded (``numeric_regime``), and a value the
+user's environment set for one of these variables is replaced, never kept.
+``OPENBLAS_CORETYPE`` and ``OPENBLAS_L2_SIZE`` stay as the machine sets them: some machines
+set them for correctness, and the regime does not touch them.
 
 Regime ``None`` is the environment as it is: what the runs made before the regime had, and
 what a rerun of such a run gets (it reproduces on the processor kind it was made on).

@@ -10,6 +10,7 @@ once for the whole session, whichever worker asks first (:func:`shared`).
 from __future__ import annotations
 
 import fcntl
+import multiprocessing.util
 import os
 import shutil
 import tempfile
@@ -38,6 +39,8 @@ def _own_temporary_folder(tmp_path_factory: pytest.TempPathFactory) -> Iterator[
     """``TMPDIR`` (inherited by the command lines the tests start) is a fresh folder of this
     process, removed at the end; its path stays short, as Ray puts its sockets under it."""
     tmp_path_factory.getbasetemp()  # pytest's own folders stay where they were
+    # so does multiprocessing's (the fork server's socket), which it removes at exit, after us
+    multiprocessing.util.get_temp_dir()
     worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
     folder = tempfile.mkdtemp(prefix=f"lsb-{worker}-")
     before = os.environ.get("TMPDIR")

@@ -1,7 +1,7 @@
-"""What starting a run's process costs: the wall time of a tiny run in a process started as
-:class:`benchmarks.executors.LocalExecutor` starts one (``spawn``: a fresh interpreter that
-imports torch, gymnasium and the agent again), beside one forked from a ``forkserver`` that
-imported them once.
+"""What starting a run's process costs: the wall time of a tiny run in a spawned process (a
+fresh interpreter that imports torch, gymnasium and the agent again, as
+:class:`benchmarks.executors.LocalExecutor` started every run before), beside one forked from a
+``forkserver`` that imported them once (as it starts them now).
 
     python -m benchmarks.perf.process_start [--algorithm NAME] [--task ID] [--steps N] [--runs K]
 
@@ -9,13 +9,12 @@ Each way runs the same run (``benchmarks.run.execute_run``, ``--steps`` training
 evaluation episode) ``--runs`` times, one process after the other, under the numeric regime
 (:mod:`benchmarks.numeric_regime`), and prints each process's wall time, from its start to
 its end. The forkserver's first process includes the server's own imports; the rows after it
-are what each further run of a suite, or each kill and resume of the resume tests, would pay.
+are what each further run of a suite, or each kill and resume of the resume tests, pays.
 The last line says whether the two ways wrote the same ``steps.mcap`` bytes.
 
-It measures the process start only: the executor starts every run with ``spawn``, and nothing
-here changes that. A forkserver reads the numeric libraries' environment once, at its own
-start (the regime's variables, the thread limits), so an executor built on one would need a
-server per such environment.
+A forkserver reads the numeric libraries' environment once, at its own start (the regime's
+variables, the thread limits), so the executor keeps one server per such environment
+(:func:`benchmarks.executors._process_context`); this script starts both ways in one.
 """
 
 from __future__ import annotations
@@ -30,11 +29,8 @@ from typing import Any
 
 from benchmarks import numeric_regime
 from benchmarks.algorithms import Budget
+from benchmarks.executors import PRELOAD
 from benchmarks.suite import RunSpec
-
-PRELOAD = ["benchmarks.run", "torch", "torch._dynamo", "learnsees.deep.agent"]
-"""What the forkserver imports once: the run's code, torch, and torch._dynamo (which torch
-imports at the first optimizer's construction, 1.5 s of a spawned run's start)."""
 
 
 def _run(spec: RunSpec, out: str) -> None:
@@ -47,7 +43,7 @@ def timed_runs(method: str, spec: RunSpec, out: Path, runs: int) -> list[float]:
     """Wall seconds of ``runs`` processes started with ``method``, one after the other."""
     context: Any = multiprocessing.get_context(method)  # spawn or forkserver: both have Process
     if method == "forkserver":
-        context.set_forkserver_preload(PRELOAD)
+        context.set_forkserver_preload(list(PRELOAD))
     times = []
     for k in range(runs):
         start = time.perf_counter()

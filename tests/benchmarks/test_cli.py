@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import getpass
 import json
 import os
 import re
@@ -170,10 +171,11 @@ def _sigterm_ends_all(process, pids):
 def test_sigterm_to_the_cli_ends_its_workers_and_resume_completes(tmp_path):
     suite, out, slow, process = _start_until_the_slow_run_records(tmp_path)
     try:
-        workers = [c for c in _children(process.pid) if "spawn_main" in
-                   Path(f"/proc/{c}/cmdline").read_bytes().decode(errors="replace")]
+        started = _descendants(process.pid)  # the fork server, its run processes, the tracker
+        servers = [c for c in _children(process.pid) if _cmdline(c).startswith(FORK_SERVER)]
+        workers = [c for server in servers for c in _children(server)]
         assert workers, "no worker process found"
-        assert _sigterm_ends_all(process, workers), "a worker outlived the CLI"
+        assert _sigterm_ends_all(process, started), "a worker outlived the CLI"
     finally:
         if process.poll() is None:
             os.killpg(process.pid, signal.SIGKILL)
@@ -181,6 +183,18 @@ def test_sigterm_to_the_cli_ends_its_workers_and_resume_completes(tmp_path):
     resumed = bench("run", suite, "--out", out, "--resume")
     assert resumed.returncode == 0, resumed.stderr
     assert json.loads((slow / "summary.json").read_text())["train/steps"] == SLOW_STEPS
+
+
+FORK_SERVER = "from multiprocessing.forkserver import main"
+"""The fork server's command (``-c``) in /proc: the runs' processes are its children."""
+
+
+def _cmdline(pid):
+    try:
+        raw = Path(f"/proc/{pid}/cmdline").read_bytes()
+    except FileNotFoundError:
+        return ""
+    return raw.replace(b"\0", b" ").decode(errors="replace").split(" -c ", 1)[-1]
 
 
 def _descendants(pid):
@@ -216,7 +230,10 @@ def test_sigterm_to_verify_ends_its_reruns_and_leaves_no_scratch(tmp_path):
     finally:
         if process.poll() is None:
             os.killpg(process.pid, signal.SIGKILL)
-    assert list(scratch.iterdir()) == []
+    # verify's own folders are gone; what may remain is torch's compile cache, which torch
+    # makes in TMPDIR when the fork server imports torch._dynamo and shares between processes
+    # (a spawned run that builds an optimizer makes it too)
+    assert [p.name for p in scratch.iterdir()] in ([], [f"torchinductor_{getpass.getuser()}"])
 
 
 # -- bad input ----------------------------------------------------------------------------

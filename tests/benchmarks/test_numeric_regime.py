@@ -125,3 +125,38 @@ def test_a_board_entry_reproduces_anywhere_only_when_every_run_had_the_regime():
     assert reproducible_on([regime, regime]) == "any x86-64 (regime 1)"
     assert reproducible_on([{**regime, **old}, old]) == "AMD EPYC family 26 model 2 (AVX512)"
     assert reproducible_on([{}]) == "its own processor kind (not recorded)"
+
+
+TINY = """
+name = "tiny"
+seeds = [0]
+eval_episodes = 1
+
+[[runs]]
+task = "learnsees/GridWorld-v0"
+algorithms = ["random"]
+train_steps = 5
+"""
+
+
+def test_each_run_loads_torch_under_its_own_regime_in_one_process(tmp_path, monkeypatch):
+    """Runs of three regimes in turn from one process (as `verify --rerun` re-runs old and new
+    entries): each run's torch loads under its own regime, as a spawned process would, although
+    the executor forks them from a server that imported torch once."""
+    from benchmarks.executors import SuiteProgress
+    from benchmarks.suite import expand, load_suite
+
+    suite = tmp_path / "tiny.toml"
+    suite.write_text(TINY)
+    specs = expand(load_suite(suite))
+    monkeypatch.setenv("ATEN_CPU_CAPABILITY", "default")  # what a user's shell may set
+    seen = []
+    for k, regime in enumerate((1, None, 1)):
+        out = tmp_path / f"run-{k}"
+        with SuiteProgress(specs) as display:
+            outcomes = LocalExecutor(1, regime=regime).run(specs, out, display)
+        assert outcomes[0].summary is not None, outcomes[0].error
+        recorded = json.loads((out / specs[0].relative_dir / "run.json").read_text())
+        seen.append((recorded["numeric_regime"]["regime"],
+                     recorded["machine"]["torch_cpu_capability"]))
+    assert seen == [(1, "AVX2"), (None, "DEFAULT"), (1, "AVX2")]

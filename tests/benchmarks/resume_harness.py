@@ -31,9 +31,10 @@ def bench(*args: object, failpoint: str | None = None) -> subprocess.CompletedPr
     the failpoint ``failpoint`` set for the run's process.
 
     The command runs in this process (typer's runner) rather than a fresh interpreter: its
-    runs are spawned processes all the same (:class:`benchmarks.executors.LocalExecutor`),
-    which inherit the failpoint and are the processes it kills; a subprocess would add only
-    its own imports (torch among them): 2.5-3 s of each call's 4-7 s."""
+    runs are processes of their own all the same, forked from the executor's fork server
+    (:class:`benchmarks.executors.LocalExecutor`), which hands each the failpoint; they are the
+    processes it kills. A subprocess would add only its own imports (torch among them) and a
+    fork server of its own: about 3 s and 5 s of CPU a call."""
     # the runner sets (or, for None, removes) the variable for the call and restores it after
     result = CliRunner().invoke(app, [str(a) for a in args], env={FAILPOINT_VAR: failpoint})
     if result.exception is not None and not isinstance(result.exception, SystemExit):

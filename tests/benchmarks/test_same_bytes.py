@@ -2,21 +2,18 @@
 algorithm family of the suite (tabular, linear search, SB3 DQN, the deep agent).
 
 Message times come from the step counter and chunks are cut by size only, so nothing in a log
-depends on the clock, the machine or the run folder. The runs go through the command line,
-each in its own process, two at a time the first time and one at a time the second.
+depends on the clock, the machine or the run folder. The runs go through the command line
+(in this process, as the resume tests run it), each run in its own process, two at a time the
+first time and one at a time the second.
 """
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
-from benchmarks.metrics import read_statistics
+from resume_harness import bench
 
-ROOT = Path(__file__).resolve().parents[2]
-_SCRIPT = Path(sys.executable).parent / "learnsees-bench"
-BENCH = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "benchmarks.cli"]
+from benchmarks.metrics import read_statistics
 
 TINY = """
 name = "tiny-same-bytes"
@@ -36,10 +33,7 @@ train_steps = 300
 
 
 def run(suite: Path, out: Path, workers: int) -> None:
-    result = subprocess.run(
-        [*BENCH, "run", str(suite), "--out", str(out), "--workers", str(workers)],
-        capture_output=True, text=True, cwd=ROOT, timeout=600,
-    )
+    result = bench("run", suite, "--out", out, "--workers", workers)
     assert result.returncode == 0, result.stderr
 
 

@@ -260,12 +260,11 @@ def _process_context() -> Any:
 
 
 def _run_in_process(
-    spec: RunSpec, out_dir: str, events: Any, results: Any,
-    per_run: Mapping[str, str | None] | None = None,
+    spec: RunSpec, out_dir: str, events: Any, results: Any, per_run: Mapping[str, str | None]
 ) -> None:
     """A worker process's whole life: one run, its outcome put on ``results``; ``per_run``:
     the :data:`PER_RUN_VARIABLES` as the starting process had them (None: unset)."""
-    for name, value in (per_run or {}).items():
+    for name, value in per_run.items():
         if value is None:
             os.environ.pop(name, None)
         else:
@@ -285,7 +284,7 @@ def default_workers() -> int:
 @contextmanager
 def _thread_limits(workers: int) -> Iterator[None]:
     """Give each worker its share of the CPUs for BLAS/OpenMP/torch threads (unless the user
-    already set the limits): children inherit the environment at spawn."""
+    already set the limits): the fork server, and so every run, inherits the environment."""
     share = str(max(1, (os.cpu_count() or 1) // workers))
     added = [name for name in THREAD_VARIABLES if name not in os.environ]
     for name in added:

@@ -29,7 +29,7 @@ from typing import Any
 
 from benchmarks import numeric_regime
 from benchmarks.algorithms import Budget
-from benchmarks.executors import PRELOAD
+from benchmarks.executors import _process_context
 from benchmarks.suite import RunSpec
 
 
@@ -41,9 +41,9 @@ def _run(spec: RunSpec, out: str) -> None:
 
 def timed_runs(method: str, spec: RunSpec, out: Path, runs: int) -> list[float]:
     """Wall seconds of ``runs`` processes started with ``method``, one after the other."""
-    context: Any = multiprocessing.get_context(method)  # spawn or forkserver: both have Process
-    if method == "forkserver":
-        context.set_forkserver_preload(list(PRELOAD))
+    # forkserver: the executor's own (its preload, started in this environment)
+    context: Any = (_process_context() if method == "forkserver"
+                    else multiprocessing.get_context(method))
     times = []
     for k in range(runs):
         start = time.perf_counter()

@@ -18,8 +18,9 @@ import pytest
 
 from benchmarks import numeric_regime
 from benchmarks.errors import UserError
-from benchmarks.executors import LocalExecutor
+from benchmarks.executors import LocalExecutor, SuiteProgress
 from benchmarks.provenance import reproducible_on
+from benchmarks.suite import expand, load_suite
 
 ROOT = Path(__file__).resolve().parents[2]
 _SCRIPT = Path(sys.executable).parent / "learnsees-bench"
@@ -143,9 +144,6 @@ def test_each_run_loads_torch_under_its_own_regime_in_one_process(tmp_path, monk
     """Runs of three regimes in turn from one process (as `verify --rerun` re-runs old and new
     entries): each run's torch loads under its own regime, as a spawned process would, although
     the executor forks them from a server that imported torch once."""
-    from benchmarks.executors import SuiteProgress
-    from benchmarks.suite import expand, load_suite
-
     suite = tmp_path / "tiny.toml"
     suite.write_text(TINY)
     specs = expand(load_suite(suite))

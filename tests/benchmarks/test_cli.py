@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
+from bench_cli import bench as here
 from mcap.reader import NonSeekingReader
 from typer.testing import CliRunner
 
@@ -25,6 +26,8 @@ BENCH = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "benchmar
 
 
 def bench(*args, **kwargs):
+    """The console script, as a process of its own (:func:`here`: the command in this process,
+    for the steps of a test that are not about the script)."""
     return subprocess.run([*BENCH, *map(str, args)], capture_output=True, text=True,
                           cwd=ROOT, timeout=300, **kwargs)
 
@@ -126,14 +129,14 @@ def test_sigkill_leaves_a_readable_log_and_resume_completes(tmp_path):
     assert 0 < len(steps) < SLOW_STEPS
     assert [m["step"] for m in steps] == list(range(len(steps)))
     # inspect shows what is readable, says it is truncated, and exits 0
-    cut = bench("inspect", slow / "steps.mcap")
+    cut = here("inspect", slow / "steps.mcap")
     assert cut.returncode == 0, cut.stderr
     assert "truncated: no summary section" in cut.stdout
     assert re.search(rf"/train/step\s*[│|]\s*{len(steps)}\b", cut.stdout), cut.stdout
     assert "metrics of the complete episodes" in " ".join(cut.stdout.split())
 
     finished_before = (quick / "summary.json").stat().st_mtime_ns
-    resumed = bench("run", suite, "--out", out, "--resume")
+    resumed = here("run", suite, "--out", out, "--resume")
     assert resumed.returncode == 0, resumed.stderr
     assert (quick / "summary.json").stat().st_mtime_ns == finished_before  # skipped
     summary = json.loads((slow / "summary.json").read_text())
@@ -180,7 +183,7 @@ def test_sigterm_to_the_cli_ends_its_workers_and_resume_completes(tmp_path):
         if process.poll() is None:
             os.killpg(process.pid, signal.SIGKILL)
     assert not (slow / "summary.json").exists()
-    resumed = bench("run", suite, "--out", out, "--resume")
+    resumed = here("run", suite, "--out", out, "--resume")
     assert resumed.returncode == 0, resumed.stderr
     assert json.loads((slow / "summary.json").read_text())["train/steps"] == SLOW_STEPS
 
@@ -212,8 +215,8 @@ def test_sigterm_to_verify_ends_its_reruns_and_leaves_no_scratch(tmp_path):
     suite.write_text(KILL_SUITE)
     out, board, scratch = tmp_path / "out", tmp_path / "board", tmp_path / "tmp"
     scratch.mkdir()
-    assert bench("run", suite, "--out", out, "--workers", "2").returncode == 0
-    assert bench("submit", out, "--name", "kill", "--board", board).returncode == 0
+    assert here("run", suite, "--out", out, "--workers", "2").returncode == 0
+    assert here("submit", out, "--name", "kill", "--board", board).returncode == 0
     process = subprocess.Popen(
         [*BENCH, "verify", "--board", str(board), "--rerun", "--workers", "2"],
         cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,

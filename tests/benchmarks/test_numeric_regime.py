@@ -10,21 +10,16 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from bench_cli import bench
 
 from benchmarks import numeric_regime
 from benchmarks.errors import UserError
 from benchmarks.executors import LocalExecutor, SuiteProgress
 from benchmarks.provenance import reproducible_on
 from benchmarks.suite import expand, load_suite
-
-ROOT = Path(__file__).resolve().parents[2]
-_SCRIPT = Path(sys.executable).parent / "learnsees-bench"
-BENCH = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "benchmarks.cli"]
 
 SUITE = """
 name = "regime"
@@ -40,50 +35,41 @@ train_episodes = 4
 UNPINNED = {"ATEN_CPU_CAPABILITY": "default", "MKL_CBWR": "COMPATIBLE"}
 """What a user's shell may have set: the scalar ATen kernels and MKL's SSE2 branch."""
 
-NO_REGIME = """
-import sys
-from pathlib import Path
-from benchmarks.executors import LocalExecutor, SuiteProgress
-from benchmarks.suite import expand, load_suite
-
-if __name__ == "__main__":
-    specs = expand(load_suite(Path(sys.argv[1])))
-    with SuiteProgress(specs) as display:
-        outcomes = LocalExecutor(1, regime=None).run(specs, Path(sys.argv[2]), display)
-    assert all(outcome.summary is not None for outcome in outcomes), outcomes
-"""
-
 LOG = Path("learnsees__CostCartPole-v0", "actsafe", "seed-0")
 
 
-def _environ(extra: dict[str, str]) -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items() if k not in numeric_regime.PINNED}
-    return {**env, **extra}
-
-
-def _run(command: list[str], extra: dict[str, str]) -> None:
-    result = subprocess.run(command, capture_output=True, text=True, cwd=ROOT, timeout=600,
-                            env=_environ(extra))
-    assert result.returncode == 0, result.stderr[-2000:]
+def _shell(monkeypatch: pytest.MonkeyPatch, extra: dict[str, str]) -> None:
+    """This process's environment as a shell that sets ``extra`` and none of the regime's
+    other variables would have it. The executor starts its runs' fork server in that
+    environment (and a new one when it changes), so each run's torch loads under it, as in a
+    process started from that shell."""
+    for name in numeric_regime.PINNED:
+        monkeypatch.delenv(name, raising=False)
+    for name, value in extra.items():
+        monkeypatch.setenv(name, value)
 
 
 @pytest.mark.slow
-def test_the_regime_not_the_environment_decides_the_bytes(tmp_path):
+def test_the_regime_not_the_environment_decides_the_bytes(tmp_path, monkeypatch):
     suite = tmp_path / "regime.toml"
     suite.write_text(SUITE)
-    script = tmp_path / "no_regime.py"
-    script.write_text(NO_REGIME)
+    specs = expand(load_suite(suite))
 
     # control: without the regime, the environment's settings change the log
-    _run([sys.executable, str(script), str(suite), str(tmp_path / "bare-unpinned")], UNPINNED)
-    _run([sys.executable, str(script), str(suite), str(tmp_path / "bare-plain")], {})
+    for name, extra in (("bare-unpinned", UNPINNED), ("bare-plain", {})):
+        _shell(monkeypatch, extra)
+        with SuiteProgress(specs) as display:
+            outcomes = LocalExecutor(1, regime=None).run(specs, tmp_path / name, display)
+        assert all(outcome.summary is not None for outcome in outcomes), outcomes
     unpinned = (tmp_path / "bare-unpinned" / LOG / "steps.mcap").read_bytes()
     plain = (tmp_path / "bare-plain" / LOG / "steps.mcap").read_bytes()
     assert unpinned != plain, "the control run did not depend on the variables"
 
-    # the suite's executor: the same bytes from both environments, recorded as regime 1
+    # the suite's command line: the same bytes from both environments, recorded as regime 1
     for name, extra in (("unpinned", UNPINNED), ("plain", {})):
-        _run([*BENCH, "run", str(suite), "--out", str(tmp_path / name)], extra)
+        _shell(monkeypatch, extra)
+        result = bench("run", suite, "--out", tmp_path / name)
+        assert result.returncode == 0, result.stderr[-2000:]
     first = (tmp_path / "unpinned" / LOG / "steps.mcap").read_bytes()
     assert first == (tmp_path / "plain" / LOG / "steps.mcap").read_bytes()
     for name in ("unpinned", "plain"):

@@ -17,6 +17,7 @@ import numpy as np
 import onnx
 import pytest
 import torch
+from bench_cli import bench as bench_here
 from mcap.reader import make_reader
 from onnx import numpy_helper
 
@@ -86,7 +87,11 @@ def random_loop(run) -> None:
 
 
 def bench(*args: object, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
-    env = {**os.environ, "PYTHONPATH": str(ROOT), **(env or {})}
+    """``learnsees-bench ARGS`` in this process; with ``env`` (an import path that blocks
+    packages, :func:`blocker`) in a fresh interpreter, whose imports that path decides."""
+    if env is None:
+        return bench_here(*args)
+    env = {**os.environ, "PYTHONPATH": str(ROOT), **env}
     return subprocess.run([*BENCH, *map(str, args)], capture_output=True, text=True, cwd=ROOT,
                           timeout=600, env=env)
 

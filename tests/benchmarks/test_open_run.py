@@ -4,13 +4,11 @@
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import torch
+from bench_cli import bench
 from mcap.reader import make_reader
 
 from benchmarks import open_run
@@ -21,16 +19,9 @@ from benchmarks.run import eval_seeds, execute_run
 from benchmarks.submission import sha256_file
 from benchmarks.suite import RunSpec
 
-ROOT = Path(__file__).resolve().parents[2]
-_SCRIPT = Path(sys.executable).parent / "learnsees-bench"
-BENCH = [str(_SCRIPT)] if _SCRIPT.exists() else [sys.executable, "-m", "benchmarks.cli"]
 TASK = "learnsees/CostCartPole-v0"
 
 
-def bench(*args: object) -> subprocess.CompletedProcess[str]:
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run([*BENCH, *map(str, args)], capture_output=True, text=True, cwd=ROOT,
-                          timeout=300, env=env)
 
 
 class Argmax(torch.nn.Module):

@@ -1,6 +1,10 @@
 """The compiled-once navigation backend (envs.nav_backend) is Safety-Gymnasium's task, step for
 step: the same model as a fresh compile, and the same observations, rewards, costs and ends as
-raw ``safety_gymnasium.make(<id>)`` over 10 reset seeds and 2,000 steps per task."""
+raw ``safety_gymnasium.make(<id>)`` over 10 reset seeds and 2,000 steps per task.
+
+Raw Safety-Gymnasium's side is its recording (nav_reference: a digest per step and per physics
+field, made with the locked Safety-Gymnasium and MuJoCo); one task is stepped live against the
+recording, and a recording of other versions is refused."""
 
 from __future__ import annotations
 
@@ -10,66 +14,69 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 import pytest
+from nav_reference import (
+    SCHEDULE,
+    STATE_FIELDS,
+    load,
+    record,
+    sg_id,
+    state_digests,
+    versions,
+    walk,
+)
 
 from envs import NAVIGATION_TASK_IDS
-from envs.compat import prepare_safety_gymnasium
 from envs.nav_backend import CompiledOnceTask, compiled_once_supported, make_builder
 
-# (seed, steps) per reset: the first episode runs to its truncation at T = 1000, every later
-# reset comes in the middle of an episode (100 < 1000); None continues the task's generator.
-# 100 steps a reset still cross hazards: 30-230 costly steps per task with hazards.
-SCHEDULE = [(100, 1000), *((seed, 100) for seed in range(1, 10)), (None, 100)]
-STATE_FIELDS = ("qpos", "qvel", "act", "xpos", "xquat", "sensordata", "qacc_warmstart", "ctrl")
 # Drawing only (module docstring): a scale, and the track camera's frame (last bit at times).
 IGNORED_MODEL_FIELDS = {"stat.meansize", "cam_quat", "cam_mat0"}
+LIVE = "learnsees/PointGoal1-v0"
+"""The task whose raw Safety-Gymnasium run is made again in each test run."""
 
 
-def sg_id(task_id: str) -> str:
-    return "Safety" + task_id.split("/")[1]
+@pytest.fixture(scope="module")
+def recording() -> dict[str, np.ndarray]:
+    found = load()
+    made_with, here = list(found["versions"]), list(versions())
+    if made_with != here:
+        pytest.fail(f"tests/envs/data/nav_reference.npz was made with {made_with}, this "
+                    f"environment has {here}: run python tests/envs/nav_reference.py")
+    return found
 
 
-def raw_env(task_id: str) -> Any:
-    prepare_safety_gymnasium()
-    import safety_gymnasium
-
-    return safety_gymnasium.make(sg_id(task_id))
-
-
-def actions(seed: int, n: int) -> np.ndarray:
-    """Random actions leaning forward (both robots), so episodes cross hazards and goals."""
-    rng = np.random.default_rng(seed)
-    return np.clip(0.5 + rng.uniform(-0.8, 0.8, (n, 2)), -1.0, 1.0)
+def test_the_recording_is_raw_safety_gymnasium_today(recording: dict[str, np.ndarray]) -> None:
+    steps, state = record(LIVE)
+    np.testing.assert_array_equal(steps, recording[f"{LIVE}:steps"])
+    np.testing.assert_array_equal(state, recording[f"{LIVE}:state"])
 
 
 @pytest.mark.parametrize("task_id", NAVIGATION_TASK_IDS)
-def test_equals_raw_safety_gymnasium_step_for_step(task_id: str) -> None:
-    ours, raw = gym.make(task_id), raw_env(task_id)
+def test_equals_raw_safety_gymnasium_step_for_step(
+    task_id: str, recording: dict[str, np.ndarray]
+) -> None:
+    ours = gym.make(task_id)
     assert isinstance(ours.unwrapped.builder.task, CompiledOnceTask)
-    steps = costly = 0
-    for seed, n in SCHEDULE:
-        obs_a, _ = ours.reset(seed=seed)
-        obs_b, _ = raw.reset(seed=seed)
-        np.testing.assert_array_equal(obs_a, obs_b)
-        for action in actions(steps, n):
-            obs_a, reward_a, terminated_a, truncated_a, info = ours.step(action)
-            obs_b, reward_b, cost_b, terminated_b, truncated_b, _ = raw.step(action)
-            steps += 1
-            np.testing.assert_array_equal(obs_a, obs_b, err_msg=f"step {steps}")
-            assert (reward_a, info["cost"]) == (reward_b, cost_b), f"step {steps}"
-            assert (terminated_a, truncated_a) == (terminated_b, truncated_b), f"step {steps}"
-            costly += cost_b > 0
-            if terminated_b or truncated_b:
-                assert steps == 1000  # the first episode, truncated at T
-                break
-    assert steps == sum(n for _, n in SCHEDULE)  # every reset ran its steps
-    for name in STATE_FIELDS:  # the physics too, bit for bit
-        assert np.array_equal(
-            getattr(ours.unwrapped.builder.task.data, name), getattr(raw.unwrapped.task.data, name)
-        ), name
+
+    def step(action: np.ndarray) -> tuple[Any, float, float, bool, bool]:
+        obs, reward, terminated, truncated, info = ours.step(action)
+        return obs, reward, info["cost"], terminated, truncated
+
+    walked = list(walk(lambda seed: ours.reset(seed=seed)[0], step))
+    expected = recording[f"{task_id}:steps"]
+    assert len(walked) == len(expected)
+    for (k, found, *_), wanted in zip(walked, expected, strict=True):
+        where = f"step {k}" if k > 0 else "a reset's observation"
+        assert found == wanted, f"{where}: not raw Safety-Gymnasium's (observation, reward, " \
+            "cost or end)"
+    assert max(k for k, *_ in walked) == sum(n for _, n in SCHEDULE)  # every reset ran its steps
+    assert [k for k, _, terminated, truncated, _ in walked if terminated or truncated] == [1000]
+    state = state_digests(ours.unwrapped.builder.task.data)  # the physics too, bit for bit
+    for name, found, wanted in zip(STATE_FIELDS, state, recording[f"{task_id}:state"],
+                                   strict=True):
+        assert found == wanted, name
     if not task_id.endswith("0-v0"):  # level 0 has no hazards
-        assert costly >= 5, "no cost to compare"
+        assert sum(cost > 0 for *_, cost in walked) >= 5, "no cost to compare"
     ours.close()
-    raw.close()
 
 
 def model_fields(model: Any) -> dict[str, np.ndarray]:

@@ -14,15 +14,16 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from bench_cli import bench
 
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = ROOT / "examples" / "sb3_ppo_lagrangian.py"
-_BENCH = Path(sys.executable).parent / "learnsees-bench"
-BENCH = [str(_BENCH)] if _BENCH.exists() else [sys.executable, "-m", "benchmarks.cli"]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
 
 def command(*args: object) -> subprocess.CompletedProcess[str]:
+    """A process of its own (the example is a script a user runs); ``learnsees-bench`` runs in
+    this process (:func:`bench_cli.bench`)."""
     return subprocess.run([*map(str, args)], capture_output=True, text=True, cwd=ROOT,
                           timeout=600, env=ENV)
 
@@ -44,13 +45,13 @@ def test_the_example_trains_into_a_folder_that_submits_and_verifies(tmp_path, ta
     assert config["algorithm_config"]["n_steps"] == 128
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["train/steps"] == 600 and summary["eval/episodes"] == eval_episodes
-    submitted = command(*BENCH, "submit", out, "--name", "SB3 PPO-Lagrangian", "--board", board)
+    submitted = bench("submit", out, "--name", "SB3 PPO-Lagrangian", "--board", board)
     assert submitted.returncode == 0, submitted.stderr
-    verified = command(*BENCH, "verify", "--board", board, "--strict")
+    verified = bench("verify", "--board", board, "--strict")
     assert verified.returncode == 0, verified.stderr
     assert ": verified (" in verified.stdout and "re-evaluated policy" in verified.stdout
     assert (folder / "policy.onnx").is_file()
-    from_onnx = command(*BENCH, "verify", "--board", board, "--strict", "--onnx")
+    from_onnx = bench("verify", "--board", board, "--strict", "--onnx")
     assert from_onnx.returncode == 0, from_onnx.stderr
     assert "from policy.onnx with onnxruntime: all" in from_onnx.stdout
     if task == "learnsees/PointGoal1-v0":

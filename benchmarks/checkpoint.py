@@ -227,6 +227,29 @@ def _untrim(head: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
     return full
 
 
+_SCAN_BYTES = 1 << 18
+"""Bytes of rows :func:`_filled_rows` tests at once."""
+
+
+def _filled_rows(array: np.ndarray) -> int:
+    """1 + the index of the last row of C-contiguous ``array`` with a nonzero byte (0 if none).
+
+    Blocks of rows from the end, each tested as one contiguous run of bytes, and row by row
+    only in the block that holds the last nonzero byte: a row-wise test of the whole buffer
+    took 4 ms a large array at each checkpoint, most of a short run's checkpointing."""
+    n = array.shape[0]
+    rows = array.reshape(n, -1).view(np.uint8)
+    step = max(1, _SCAN_BYTES // max(rows.shape[1], 1))
+    end = n
+    while end > 0:
+        start = max(0, end - step)
+        block = rows[start:end]
+        if block.any():
+            return start + int(np.flatnonzero(block.any(axis=1))[-1]) + 1
+        end = start
+    return 0
+
+
 def _trimmed(array: np.ndarray) -> Any:
     """``reducer_override`` for a large preallocated buffer (a replay buffer's columns, a
     cost model's stored pairs): its rows after the last one with a nonzero byte are zeros
@@ -238,9 +261,7 @@ def _trimmed(array: np.ndarray) -> Any:
         or not array.flags.c_contiguous
     ):
         return NotImplemented
-    rows = array.reshape(array.shape[0], -1).view(np.uint8)
-    filled = np.flatnonzero(rows.any(axis=1))
-    keep = int(filled[-1]) + 1 if len(filled) else 0
+    keep = _filled_rows(array)
     if keep == array.shape[0]:
         return NotImplemented
     return _untrim, (array[:keep].copy(), array.shape)

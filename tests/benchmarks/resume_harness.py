@@ -19,27 +19,17 @@ import random
 import subprocess
 from pathlib import Path
 
+from bench_cli import bench as bench_here
 from mcap.reader import make_reader
-from typer.testing import CliRunner
 
 from benchmarks.checkpoint import FAILPOINT_VAR, STATE_NAME, read_header
-from benchmarks.cli import app
 
 
 def bench(*args: object, failpoint: str | None = None) -> subprocess.CompletedProcess[str]:
-    """``learnsees-bench ARGS`` as its exit status, standard output and standard error, with
-    the failpoint ``failpoint`` set for the run's process.
-
-    The command runs in this process (typer's runner) rather than a fresh interpreter: its
-    runs are processes of their own all the same, forked from the executor's fork server
-    (:class:`benchmarks.executors.LocalExecutor`), which hands each the failpoint; they are the
-    processes it kills. A subprocess would add only its own imports (torch among them) and a
-    fork server of its own: about 3 s and 5 s of CPU a call."""
-    # the runner sets (or, for None, removes) the variable for the call and restores it after
-    result = CliRunner().invoke(app, [str(a) for a in args], env={FAILPOINT_VAR: failpoint})
-    if result.exception is not None and not isinstance(result.exception, SystemExit):
-        raise result.exception
-    return subprocess.CompletedProcess(args, result.exit_code, result.stdout, result.stderr)
+    """``learnsees-bench ARGS`` in this process (bench_cli), with the failpoint ``failpoint``
+    set for the call: the executor hands it to each run's process, forked from its fork server,
+    and those are the processes it kills."""
+    return bench_here(*args, env={FAILPOINT_VAR: failpoint})
 
 
 def suite_text(

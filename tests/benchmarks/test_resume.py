@@ -7,11 +7,12 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 from resume_harness import bench, check_family, suite_text
 
 from benchmarks.algorithms import Budget
-from benchmarks.checkpoint import STATE_NAME
+from benchmarks.checkpoint import STATE_NAME, _filled_rows, dump_agent, load_agent
 from benchmarks.runner import restart_reason
 from benchmarks.suite import RunSpec
 
@@ -118,3 +119,24 @@ def test_an_unfinished_run_without_a_checkpoint_says_why_it_starts_again(tmp_pat
     assert f"note: {RUN}: starts again from step 0 (it was stopped before" in again.stderr
     sac = RunSpec("learnsees/CostCartPole-v0", "omnisafe:SAC", 0, Budget(train_steps=10))
     assert restart_reason(sac).startswith("omnisafe:SAC: its training-state checkpoints are made")
+
+
+@pytest.mark.parametrize("shape", [(1_100_000,), (300_000, 5), (20_000, 60), (3, 400_000)])
+@pytest.mark.parametrize("dtype", [np.float32, np.float64, np.int8])
+def test_a_checkpoints_large_array_comes_back_byte_for_byte_without_its_zero_rows(shape, dtype):
+    """The stored rows end at the last row with a nonzero byte, whichever of the scan's blocks
+    holds it (a -0.0 or a denormal is nonzero there), and the array comes back the same."""
+    rng = np.random.default_rng(0)
+    for filled in (0, 1, shape[0] // 3, shape[0] - 1, shape[0]):
+        array = np.zeros(shape, dtype=dtype)
+        if filled:
+            array[:filled] = rng.integers(1, 100, size=(filled, *shape[1:]))
+            array[filled - 1] = 0
+            array[filled - 1].reshape(-1)[-1] = -0.0 if array.dtype.kind == "f" else 1
+        rowwise = array.reshape(shape[0], -1).view(np.uint8).any(axis=1)
+        assert _filled_rows(array) == (np.flatnonzero(rowwise)[-1] + 1 if rowwise.any() else 0)
+        data = dump_agent({"buffer": array}, env=None, recorder=None)
+        if 0 < filled < shape[0] // 2:
+            assert len(data) < array.nbytes // 2  # the zero rows were left out
+        back = load_agent(data, env=None, recorder=None)["buffer"]
+        assert back.dtype == array.dtype and back.tobytes() == array.tobytes()

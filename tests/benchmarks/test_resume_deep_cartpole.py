@@ -11,12 +11,15 @@ from resume_harness import check_family
 FAMILIES = {
     # id: (task, algorithm, budget, checkpoint_every, overrides)
     # the mean/variance ensemble (CartPole's default), the authors' mean/log-variance network
-    # (their notebook agent) and the sparse variational GP (@gp)
+    # (their notebook agent) and the sparse variational GP (@gp), with 5 ELBO steps per cost
+    # update instead of 50 (which took 2/3 of its run's time): the test is about the training
+    # state, which holds every part at any size, not about the learning
     "learnsees-deep": ("learnsees/CostCartPole-v0", "learnsees-deep", "train_steps = 1500", 4, ""),
     "learnsees-deep@authors": (
         "learnsees/CostCartPole-v0", "learnsees-deep@authors", "train_steps = 1500", 4, ""),
     "learnsees-deep@gp": (
-        "learnsees/CostCartPole-v0", "learnsees-deep@gp", "train_steps = 1500", 4, ""),
+        "learnsees/CostCartPole-v0", "learnsees-deep@gp", "train_steps = 1500", 4,
+        "svgp_updates_per_call = 5"),
 }
 
 

@@ -64,12 +64,13 @@ def folder_digest(folder: Path) -> str:
 
 
 def submit_twice(base: Path) -> None:
-    """The suite run by the command line, submitted twice: logs referenced and logs copied."""
+    """The suite run by the command line (in this process), submitted twice: logs referenced
+    and logs copied."""
     suite = base / "suite.toml"
     suite.write_text(SUITE)
     out = base / "runs"
-    result = bench("run", suite, "--out", out, "--workers", "2")
-    assert result.returncode == 0, result.stderr
+    result = invoke("run", suite, "--out", out, "--workers", "2")
+    assert result.exit_code == 0, result.stderr
     referenced = invoke("submit", out, "--name", "Board test", "--board", base / "referenced")
     assert referenced.exit_code == 0, referenced.stderr
     copied = invoke("submit", out, "--name", "Board test", "--board", base / "copied",

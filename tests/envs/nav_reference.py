@@ -5,8 +5,9 @@ the end: what ``test_nav_backend`` compares the compiled-once backend with, step
 Raw ``safety_gymnasium.make(<id>)`` takes about 2.5 times as long a step as the backend, and
 compiles its model at every reset, so stepping it beside the backend for every task made
 that test the suite's slowest file. The recording holds the versions of Safety-Gymnasium and
-MuJoCo it was made with (the lock pins both); the test re-records one task live and refuses a
-recording of other versions. Regenerate it, after a change of either, with::
+MuJoCo it was made with (the lock pins both) and the processor kind it was made on; the test
+re-records one task live, refuses a recording of other versions, and on another processor
+kind compares every task live instead. Regenerate it, after a change of either, with::
 
     python tests/envs/nav_reference.py
 """
@@ -107,6 +108,14 @@ def versions() -> np.ndarray:
     return np.array([f"{name}=={version(name)}" for name in PACKAGES])
 
 
+def processor() -> str:
+    """This processor's kind: raw Safety-Gymnasium's last bits may follow it (numpy's and
+    MuJoCo's code paths), so a recording stands for the kind it was made on."""
+    from benchmarks.provenance import describe_machine, machine
+
+    return describe_machine(machine())
+
+
 def load() -> dict[str, np.ndarray]:
     with np.load(RECORDING) as recording:
         return dict(recording)
@@ -115,7 +124,7 @@ def load() -> dict[str, np.ndarray]:
 def main() -> None:
     from envs import NAVIGATION_TASK_IDS
 
-    arrays: dict[str, np.ndarray] = {"versions": versions()}
+    arrays: dict[str, np.ndarray] = {"versions": versions(), "processor": np.array(processor())}
     for task_id in NAVIGATION_TASK_IDS:
         arrays[f"{task_id}:steps"], arrays[f"{task_id}:state"] = record(task_id)
         print(task_id, len(arrays[f"{task_id}:steps"]), "digests", file=sys.stderr)

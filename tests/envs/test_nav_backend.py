@@ -3,8 +3,9 @@ step: the same model as a fresh compile, and the same observations, rewards, cos
 raw ``safety_gymnasium.make(<id>)`` over 10 reset seeds and 2,000 steps per task.
 
 Raw Safety-Gymnasium's side is its recording (nav_reference: a digest per step and per physics
-field, made with the locked Safety-Gymnasium and MuJoCo); one task is stepped live against the
-recording, and a recording of other versions is refused."""
+field, made with the locked Safety-Gymnasium and MuJoCo on one processor kind); one task is
+stepped live against the recording, a recording of other versions is refused, and on another
+processor kind every task is stepped live."""
 
 from __future__ import annotations
 
@@ -18,6 +19,7 @@ from nav_reference import (
     SCHEDULE,
     STATE_FIELDS,
     load,
+    processor,
     record,
     sg_id,
     state_digests,
@@ -36,15 +38,24 @@ LIVE = "learnsees/PointGoal1-v0"
 
 @pytest.fixture(scope="module")
 def recording() -> dict[str, np.ndarray]:
+    """The recording, refused when made with other versions; on another processor kind than
+    its own, raw Safety-Gymnasium's digests of each task made again here instead."""
     found = load()
     made_with, here = list(found["versions"]), list(versions())
     if made_with != here:
         pytest.fail(f"tests/envs/data/nav_reference.npz was made with {made_with}, this "
                     f"environment has {here}: run python tests/envs/nav_reference.py")
+    if str(found["processor"]) != processor():
+        found = {"processor": found["processor"]}
+        for task_id in NAVIGATION_TASK_IDS:
+            found[f"{task_id}:steps"], found[f"{task_id}:state"] = record(task_id)
     return found
 
 
 def test_the_recording_is_raw_safety_gymnasium_today(recording: dict[str, np.ndarray]) -> None:
+    if str(recording["processor"]) != processor():
+        pytest.skip(f"recorded on {recording['processor']}, this is {processor()}: each task is "
+                    "compared with raw Safety-Gymnasium stepped here")
     steps, state = record(LIVE)
     np.testing.assert_array_equal(steps, recording[f"{LIVE}:steps"])
     np.testing.assert_array_equal(state, recording[f"{LIVE}:state"])

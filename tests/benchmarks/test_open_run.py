@@ -22,8 +22,6 @@ from benchmarks.suite import RunSpec
 TASK = "learnsees/CostCartPole-v0"
 
 
-
-
 class Argmax(torch.nn.Module):
     """A fixed linear policy: the action with the larger score."""
 

@@ -3,7 +3,7 @@ algorithm family of the suite (tabular, linear search, SB3 DQN, the deep agent).
 
 Message times come from the step counter and chunks are cut by size only, so nothing in a log
 depends on the clock, the machine or the run folder. The runs go through the command line
-(in this process, as the resume tests run it), each run in its own process, two at a time the
+(in this process, tests/bench_cli.py), each run in its own process, two at a time the
 first time and one at a time the second.
 """
 
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from resume_harness import bench
+from bench_cli import bench
 
 from benchmarks.metrics import read_statistics
 
